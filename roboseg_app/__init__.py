@@ -1,0 +1,1 @@
+"""RoboSeg application: command line, configuration loading, trial runner, visualisation and reports."""

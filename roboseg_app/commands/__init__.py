@@ -1,0 +1,1 @@
+"""Sub-commands of the ``roboseg`` console script; each module exposes ``register(subparsers)``."""

@@ -1,0 +1,2 @@
+# The simulated cell (MuJoCo digital twin): the default profile.
+profile: sim

@@ -1,0 +1,1 @@
+"""py_trees behaviours and tree builders for RoboSeg task runs."""
