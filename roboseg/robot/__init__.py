@@ -1,0 +1,1 @@
+"""UR5 kinematics (Pinocchio) and robot description helpers."""
