@@ -15,17 +15,15 @@ UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
 @lru_cache(maxsize=1)
 def share_dir() -> Path:
     """The ``share`` folder that holds ``example-robot-data`` (its package:// root)."""
+    # example-robot-data ships data only (no Python module): find its files through the installed distribution.
+    from importlib import metadata
+
     try:
-        import cmeel  # noqa: F401  (installed with example-robot-data)
-        import example_robot_data  # noqa: F401
-    except ImportError:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
         raise MissingDependencyError("example-robot-data", backend="robot model",
                                      install="pip install example-robot-data") from None
-    import importlib.util
-
-    spec = importlib.util.find_spec("cmeel")
-    site = Path(spec.origin).resolve().parents[1]
-    share = site / "cmeel.prefix" / "share"
+    share = Path(dist.locate_file("cmeel.prefix/share"))
     if not (share / UR5_URDF_RELATIVE).exists():
         raise RoboSegError(f"example-robot-data is installed but {share / UR5_URDF_RELATIVE} is missing; "
                            "reinstall it with: pip install --force-reinstall example-robot-data")
