@@ -35,7 +35,8 @@ class RobotConfig(Section):
         default_factory=lambda: PoseConfig(xyz=(0.0, -0.085, 0.035), rpy=(math.radians(-12.0), 0.0, 0.0)),
         description="flange -> camera optical frame (x right, y down, z forward) [m, rad], from hand-eye calibration")
     home_q: tuple[float, float, float, float, float, float] = Field(
-        (0.0, -1.7, 1.7, -1.57, -1.57, 0.0), description="home / ready joint configuration [rad]")
+        (math.pi, -1.7, 1.7, -1.57, -1.57, 0.0),
+        description="home / ready joint configuration [rad]; the default looks down at the object region")
     joint_lower: tuple[float, ...] = Field((-2 * math.pi,) * 3 + (-2 * math.pi,) * 3,
                                            description="lower joint limits used by IK [rad]")
     joint_upper: tuple[float, ...] = Field((2 * math.pi,) * 3 + (2 * math.pi,) * 3,
