@@ -1,0 +1,1 @@
+"""Joint trajectories (Ruckig), collision checking, grasp motions, execution and safety."""
