@@ -113,3 +113,18 @@ class RecordingError(RoboSegError):
 
 class DeviceError(RoboSegError):
     """A device (arm, gripper, camera) that is unreachable, disconnected or in a fault state."""
+
+
+# --- mapping (online part-level mapper, metrics) ---------------------------------------------------------------
+
+
+class MapLoadError(RoboSegError):
+    """A map folder (cloud.ply + instances.json) that is missing files or is inconsistent."""
+
+    def __init__(self, path: str, reason: str):
+        self.path, self.reason = path, reason
+        super().__init__(f"map {path!r}: {reason}")
+
+
+class MapperError(RoboSegError):
+    """The mapper service failed: a stream crashed (the message carries its traceback) or it was misused."""
