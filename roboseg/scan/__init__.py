@@ -1,0 +1,1 @@
+"""Scan planning (viewpoints on a spherical cap), and recording / replay of scans."""
