@@ -128,3 +128,68 @@ class MapLoadError(RoboSegError):
 
 class MapperError(RoboSegError):
     """The mapper service failed: a stream crashed (the message carries its traceback) or it was misused."""
+
+
+# --- perception (part discovery, segmenter backends, task resolution) --------------------------------------------
+
+
+class EndpointError(RoboSegError):
+    """An OpenAI-compatible chat endpoint that failed: HTTP error, malformed response, retries exhausted."""
+
+    def __init__(self, url: str, reason: str):
+        self.url, self.reason = url, reason
+        super().__init__(f"chat endpoint {url}: {reason}")
+
+
+class EndpointUnavailableError(EndpointError):
+    """Nothing answers at the endpoint's address (connection refused, unknown host)."""
+
+    def __init__(self, url: str, reason: str = ""):
+        self.url, self.reason = url, reason
+        RoboSegError.__init__(self, f"endpoint down at {url}" + (f" ({reason})" if reason else "")
+                              + "; start the model server or fix the base_url in the perception config")
+
+
+class EndpointAuthError(EndpointError):
+    """The endpoint rejected the API key (HTTP 401/403). Names the env var the key is read from, never the key."""
+
+    def __init__(self, url: str, status: int, api_key_env: str, key_present: bool):
+        self.url, self.status, self.api_key_env = url, status, api_key_env
+        what = (f"rejected the API key read from ${api_key_env}" if key_present
+                else f"needs an API key, but ${api_key_env} is not set")
+        self.reason = f"HTTP {status}: {what}"
+        RoboSegError.__init__(self, f"chat endpoint {url}: {self.reason}; export a valid key in ${api_key_env} "
+                                    "(or set api_key_env in the perception config)")
+
+
+class EndpointTimeoutError(EndpointError):
+    """The endpoint accepted the request but did not answer within the timeout (s)."""
+
+
+class DiscoveryError(RoboSegError):
+    """Part discovery produced no usable part list (hopeless answers and no fallback)."""
+
+
+class DiscoveryParseError(DiscoveryError):
+    """A discovery answer that cannot be repaired into ``{"object": str, "parts": [str, ...]}``."""
+
+    def __init__(self, reason: str, raw: str = ""):
+        self.reason, self.raw = reason, raw
+        excerpt = raw if len(raw) <= 120 else raw[:117] + "..."
+        super().__init__(f"unusable discovery answer: {reason}" + (f" (answer: {excerpt!r})" if raw else ""))
+
+
+class ImageLoadError(RoboSegError):
+    """An image file that is missing or cannot be decoded."""
+
+    def __init__(self, path: str, reason: str):
+        self.path, self.reason = path, reason
+        super().__init__(f"cannot read image {path!r}: {reason}")
+
+
+class ModelLoadError(RoboSegError):
+    """Model weights that are missing or cannot be loaded; names where it looked."""
+
+
+class ResolutionError(RoboSegError):
+    """A task that cannot be resolved at all (empty part table, malformed LLM answer)."""

@@ -14,6 +14,7 @@ from pydantic import Field, ValidationError
 
 from roboseg.config_base import Section
 from roboseg.errors import ConfigError
+from roboseg.perception.config import PerceptionConfig
 from roboseg.robot.config import RobotConfig
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -25,6 +26,7 @@ class RoboSegConfig(Section):
     profile: str = Field("sim", description="which cell this config drives: 'sim' (MuJoCo twin) or 'real'")
     seed: int = Field(0, description="seed of every random generator in a simulated run")
     robot: RobotConfig = Field(default_factory=RobotConfig)
+    perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
 
 
 def _deep_merge(base: dict, update: dict) -> dict:
