@@ -193,3 +193,47 @@ class ModelLoadError(RoboSegError):
 
 class ResolutionError(RoboSegError):
     """A task that cannot be resolved at all (empty part table, malformed LLM answer)."""
+
+
+# --- motion and hardware (collision-aware grasp motions, execution, drivers, safety) -----------------------
+class MotionPlanningError(RoboSegError):
+    """A grasp motion that cannot be planned; says at which stage and why.
+
+    reason: 'unreachable', 'collision', 'joint_limit', 'ik_discontinuity' or 'trajectory'; pairs: colliding
+    (body, body) names; sample_index: the failing sample along the segment (None when not applicable).
+    """
+
+    REASONS = ("unreachable", "collision", "joint_limit", "ik_discontinuity", "trajectory")
+
+    def __init__(self, stage: str, reason: str, detail: str = "", *, pairs=(), sample_index: int | None = None):
+        self.stage, self.reason, self.detail = stage, reason, detail
+        self.pairs = [tuple(p) for p in pairs]
+        self.sample_index = sample_index
+        msg = f"grasp motion failed at {stage}: {reason}"
+        if self.pairs:
+            msg += " (" + ", ".join(f"{a} with {b}" for a, b in self.pairs) + ")"
+        if sample_index is not None:
+            msg += f" at sample {sample_index}"
+        if detail:
+            msg += f": {detail}"
+        super().__init__(msg)
+
+
+class SafetyViolation(RoboSegError):
+    """A command that would break a safety limit; nothing was sent.
+
+    limit: which limit ('workspace', 'floor', 'joint_velocity', ...); value / bound in SI units;
+    sample_index: the trajectory sample that violates it (None for single commands).
+    """
+
+    def __init__(self, limit: str, value: float, bound: float, *, sample_index: int | None = None, detail: str = ""):
+        self.limit, self.value, self.bound, self.sample_index = limit, float(value), float(bound), sample_index
+        where = f" at sample {sample_index}" if sample_index is not None else ""
+        msg = f"safety limit {limit!r} violated{where}: {value:.4g} exceeds {bound:.4g}"
+        if detail:
+            msg += f" ({detail})"
+        super().__init__(msg + "; nothing was sent to the robot")
+
+
+class SafetyStop(DeviceError):
+    """The robot controller is in a protective or emergency stop (or the operator interrupted the motion)."""

@@ -45,6 +45,8 @@ TOOL_PARTS = (PALM, FINGER_LEFT, FINGER_RIGHT, CAMERA)
 MOUNTED_LINKS = ("base_link", "shoulder_link")
 # The URDF's placeholder end-effector cube; the gripper model replaces it.
 IGNORED_GEOMETRIES = ("ee_link",)
+# With distances requested, scene points this far beyond the tool's bounding sphere are considered too [m].
+DISTANCE_SEARCH_M = 0.05
 
 
 class GripperGeometryConfig(Section):
@@ -170,6 +172,7 @@ class CollisionChecker:
         self._table_id = self.geom.addGeometryObject(pin.GeometryObject(
             TABLE, 0, pin.SE3.Identity(), coal.Halfspace(np.array([0.0, 0.0, 1.0]), self.cfg.table_z_m)))
         self._scene_id: int | None = None
+        self._layout_cache: dict = {}
         self._scene_points_root: np.ndarray | None = None
         self._scene_tree = None
         self._pairs_static = self._make_pairs()
@@ -348,44 +351,54 @@ class CollisionChecker:
     def is_free(self, q, opening_m: float | None = None, **kw) -> bool:
         return not self.check(q, opening_m, **kw).colliding
 
+    def _tool_layout(self, opening: float):
+        """Axis-aligned tool boxes in the TCP frame (names, centres (4, 3), half-extents (4, 3)) and a radius around
+        the TCP holding every tool box, cached per opening."""
+        key = round(opening, 6)
+        cached = self._layout_cache.get(key)
+        if cached is None:
+            boxes = {PALM: self._tool_boxes[PALM], **_box_offsets(self.gripper, opening)}
+            names = list(boxes)
+            centres = np.array([boxes[n][0] for n in names])
+            halves = np.array([boxes[n][1] for n in names])
+            reach = float(np.max(np.linalg.norm(np.abs(centres) + halves, axis=1)))
+            _R, c_cam = self._cam_in_tcp
+            reach = max(reach, float(np.linalg.norm(c_cam)) + float(np.linalg.norm(self._cam_half)))
+            cached = self._layout_cache[key] = (names, centres, halves, reach)
+        return cached
+
     def _tool_vs_points(self, opening: float, allow_between: bool, with_distance: bool) -> tuple[list[str], float]:
         """Exact point-in-box tests of the tool boxes against nearby scene points (after computeCollisions)."""
         pin = self._pin
         pin.updateFramePlacement(self.model, self.data, self._tcp_fid)
         M = self.data.oMf[self._tcp_fid]
         margin = self.cfg.environment_margin_m
-        boxes = {PALM: self._tool_boxes[PALM], **_box_offsets(self.gripper, opening)}
-        # a sphere around the TCP that holds every tool box
-        reach = max(float(np.linalg.norm(np.abs(c) + h)) for c, h in boxes.values())
-        R_cam, c_cam = self._cam_in_tcp
-        reach = max(reach, float(np.linalg.norm(c_cam)) + float(np.linalg.norm(self._cam_half)))
-        search = reach + margin + (0.05 if with_distance else 0.0)
+        names, centres, halves, reach = self._tool_layout(opening)
+        search = reach + margin + (DISTANCE_SEARCH_M if with_distance else 0.0)
         idx = np.asarray(self._scene_tree.query_ball_point(M.translation, search, return_sorted=False), dtype=np.int64)
         if not len(idx):
-            return [], np.inf if not with_distance else search
+            return [], search
         p = (self._scene_points_root[idx] - M.translation) @ M.rotation  # into the TCP frame
         if allow_between:
             lo, hi = self.closing_region(opening)
             # the grasped object touches the pads (and, with depth noise, seems to enter them a little): allow a
             # contact band at the pad faces; deeper penetration is a collision
             band = np.array([self.cfg.grasp_contact_tolerance_m, margin, 0.0])
-            lo, hi = lo - band, hi + band
-            inside = np.all((p >= lo) & (p <= hi), axis=1)
-            p = p[~inside]
+            p = p[~np.all((p >= lo - band) & (p <= hi + band), axis=1)]
             if not len(p):
                 return [], search
-        hits, clear = [], np.inf
-        tests = [(name, p - centre, half) for name, (centre, half) in boxes.items()]
-        tests.append((CAMERA, (p - c_cam) @ R_cam, self._cam_half))
-        for name, local, half in tests:
-            if with_distance:
-                d = _point_box_distance(local, half)
-                clear = min(clear, float(d.min()))
-                if np.any(d < margin):
-                    hits.append(name)
-            elif np.any(np.all(np.abs(local) < half + margin, axis=1)):  # inflated box: conservative at corners
-                hits.append(name)
-        return hits, clear
+        R_cam, c_cam = self._cam_in_tcp
+        p_cam = (p - c_cam) @ R_cam
+        if not with_distance:  # inflated boxes: conservative at the corners, cheap
+            hit = np.any(np.all(np.abs(p[:, None, :] - centres[None]) < halves[None] + margin, axis=2), axis=0)
+            hits = [n for n, h in zip(names, hit) if h]
+            if np.any(np.all(np.abs(p_cam) < self._cam_half + margin, axis=1)):
+                hits.append(CAMERA)
+            return hits, np.inf
+        d = np.stack([_point_box_distance(p - c, h) for c, h in zip(centres, halves)], axis=1).min(axis=0)
+        d_cam = float(_point_box_distance(p_cam, self._cam_half).min())
+        hits = [n for n, dn in zip(names, d) if dn < margin] + ([CAMERA] if d_cam < margin else [])
+        return hits, float(min(d.min(), d_cam))
 
 
 def _point_box_distance(p: np.ndarray, half: np.ndarray) -> np.ndarray:
