@@ -34,6 +34,8 @@ GRADIENT_STEP_M = 1e-6
 # 0.13 mm for r = 0.11 m) and icosphere subdivisions for spheres/ellipsoids/capsule caps.
 CYLINDER_SECTIONS = 64
 SPHERE_SUBDIVISIONS = 3
+# trimesh's capsule stops being watertight above this many sections (trimesh 4.x).
+MAX_CAPSULE_SECTIONS = 64
 # Ellipsoid areas (sampling weights) are measured on a finer icosphere (relative error ~1e-4).
 ELLIPSOID_AREA_SUBDIVISIONS = 5
 # Rejection-sampling rounds before giving up on an object whose exposed surface is (almost) empty.
@@ -103,7 +105,8 @@ def piece_local_mesh(piece: ConvexPiece, *, sections: int = CYLINDER_SECTIONS,
     if piece.kind == "cylinder":
         return trimesh.creation.cylinder(radius=s[0], height=2.0 * s[1], sections=sections)
     if piece.kind == "capsule":
-        return trimesh.creation.capsule(height=2.0 * s[1], radius=s[0], count=[sections, sections])
+        n = min(sections, MAX_CAPSULE_SECTIONS)
+        return trimesh.creation.capsule(height=2.0 * s[1], radius=s[0], count=[n, n])
     if piece.kind == "sphere":
         return trimesh.creation.icosphere(subdivisions=subdivisions, radius=s[0])
     if piece.kind == "ellipsoid":
