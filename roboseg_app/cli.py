@@ -15,18 +15,23 @@ import sys
 from roboseg.errors import RoboSegError
 
 # Sub-command modules, in help order. A module that fails to import is a bug, not a missing feature.
-COMMAND_MODULES: list[str] = ["robot"]
+COMMAND_MODULES: list[str] = ["robot", "sim"]
 
 log = logging.getLogger("roboseg")
 
 
+def _add_global_options(parser: argparse.ArgumentParser, default) -> None:
+    parser.add_argument("-v", "--verbose", action="count", default=0 if default is None else default,
+                        help="more logging (-v info, -vv debug)")
+    parser.add_argument("--config", action="append", default=[] if default is None else default, metavar="YAML",
+                        help="config file(s) merged over the defaults, in order")
+    parser.add_argument("--set", action="append", default=[] if default is None else default, metavar="KEY=VALUE",
+                        dest="overrides", help="override one config value, e.g. --set camera.depth_noise.enabled=false")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="roboseg", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
-    parser.add_argument("--config", action="append", default=[], metavar="YAML",
-                        help="config file(s) merged over the defaults, in order")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
-                        help="override one config value, e.g. --set camera.depth_noise.enabled=false")
+    _add_global_options(parser, None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"roboseg_app.commands.{name}").register(sub)
@@ -40,9 +45,19 @@ def setup_logging(verbosity: int) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", datefmt="%H:%M:%S")
 
 
+def _split_global_options(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    """Global options may come anywhere on the line (``roboseg sim scan ... --set a.b=1``): take them out first."""
+    pre = argparse.ArgumentParser(add_help=False)
+    _add_global_options(pre, None)
+    return pre.parse_known_args(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    globals_, rest = _split_global_options(argv)
+    args = parser.parse_args(rest)
+    args.verbose, args.config, args.overrides = globals_.verbose, globals_.config, globals_.overrides
     setup_logging(args.verbose)
     try:
         return int(args.handler(args) or 0)
