@@ -31,6 +31,7 @@ GRIPPER_STROKE_M = 0.085
 MAX_OBJECT_SIZE_M = 0.30
 MAX_PIECES = 40
 N_SAMPLES = 4000
+MIN_SUPPORT_MARGIN_M = 0.004  # a nudge of a few mm must not tip an object over
 
 
 def _distance_to_mesh(mesh: trimesh.Trimesh, points: np.ndarray, signed: bool = False) -> np.ndarray:
@@ -100,6 +101,21 @@ def test_long_tools_lie_flat_with_liftable_handles():
         handle = spec.parts[0]
         hb = np.array([geo.piece_aabb(p) for p in handle.pieces])
         assert hb[:, 1, 2].max() >= 0.015  # at least 15 mm of handle height for the fingers
+
+
+@pytest.mark.parametrize("name", list(EXPECTED_PARTS))
+def test_object_rests_stably_on_the_table(name, samples):
+    """The centre of mass projects inside the support polygon (surface touching the table) with a margin."""
+    from scipy.spatial import ConvexHull
+
+    spec = get_object(name)
+    s = sample_surface(spec, 20000, np.random.default_rng(2))
+    foot = s.points[s.points[:, 2] < 3e-4, :2]
+    hull = ConvexHull(foot)
+    com = geo.center_of_mass(spec)
+    margin = -(hull.equations[:, :2] @ com[:2] + hull.equations[:, 2]).max()
+    assert margin > MIN_SUPPORT_MARGIN_M, f"{name}: centre of mass only {margin * 1e3:.1f} mm inside its support"
+    assert 0.0 < com[2] < geo.height(spec)
 
 
 def test_unknown_object_lists_valid_names():

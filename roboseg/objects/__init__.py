@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from roboseg.objects.geometry import (SurfaceSample, bounds, footprint_radius, height, object_mesh, part_mesh,
-                                      part_meshes, piece_mesh, sample_surface)
+from roboseg.objects.geometry import (SurfaceSample, bounds, center_of_mass, footprint_radius, height, object_mesh,
+                                      part_mesh, part_meshes, piece_mesh, sample_surface)
 from roboseg.objects.library import get_object, list_objects
+from roboseg.objects.placement import random_placement
 from roboseg.objects.spec import ConvexPiece, ObjectSpec, PartSpec
 
 
@@ -33,5 +34,5 @@ def load_object(name: str | None = None, path: str | Path | None = None, **mesh_
 
 
 __all__ = ["ConvexPiece", "ObjectSpec", "PartSpec", "SurfaceSample", "get_object", "list_objects", "load_object",
-           "sample_surface", "bounds", "height", "footprint_radius", "piece_mesh", "part_mesh", "part_meshes",
-           "object_mesh"]
+           "sample_surface", "random_placement", "bounds", "height", "footprint_radius", "center_of_mass",
+           "piece_mesh", "part_mesh", "part_meshes", "object_mesh"]

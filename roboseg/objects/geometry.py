@@ -266,6 +266,24 @@ def piece_masses(part: PartSpec) -> list[float]:
     return [float(v) for v in part.mass_kg * vols / vols.sum()]
 
 
+def piece_centroid(piece: ConvexPiece) -> np.ndarray:
+    """Centre of volume (3,) of a piece in the object frame (m)."""
+    if piece.kind == "mesh":
+        local = np.asarray(_hull_mesh(piece.vertices).center_mass)
+        return _to_object(piece, local[None, :])[0]
+    return np.asarray(piece.pos, dtype=np.float64)  # primitives are symmetric about their frame origin
+
+
+def center_of_mass(spec: ObjectSpec) -> np.ndarray:
+    """Centre of mass (3,) of the object in its frame (m), each part's mass spread over its pieces by volume."""
+    total, moment = 0.0, np.zeros(3)
+    for part in spec.parts:
+        for piece, m in zip(part.pieces, piece_masses(part)):
+            total += m
+            moment += m * piece_centroid(piece)
+    return moment / total
+
+
 def piece_aabb(piece: ConvexPiece) -> np.ndarray:
     """Axis-aligned bounds (2, 3) ``[min, max]`` of a piece in the object frame (exact)."""
     r = quat_to_matrix(piece.quat)

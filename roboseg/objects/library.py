@@ -216,10 +216,12 @@ def _hammer() -> ObjectSpec:
 def _kitchen_knife() -> ObjectSpec:
     # Lies on its side: blade plane horizontal, handle 18 mm thick on the table, blade tip touching the table.
     handle_len, hz, hy = 0.115, 0.009, 0.0115
-    handle = [_octagon_loft(0.0, handle_len, hy, hz, hy, hz, hz, hz, chamfer=0.4)]
+    # A wide flat underside and the spine near the handle's top keep the centre of mass well inside the support
+    # (handle underside + blade tip), so the knife does not roll onto its edge.
+    handle = [_octagon_loft(0.0, handle_len, hy, hz, hy, hz, hz, hz, chamfer=0.25)]
     blade_len, half_t = 0.175, 0.001
-    outline = [(0.0, 0.009), (0.0, -0.031), (0.06, -0.030), (0.11, -0.025), (0.145, -0.016), (0.165, -0.006),
-               (0.175, 0.004)]
+    outline = [(0.0, 0.011), (0.0, -0.029), (0.06, -0.028), (0.11, -0.023), (0.145, -0.014), (0.165, -0.004),
+               (0.175, 0.006)]
     verts = []
     for x, y in outline:
         zc = hz - (hz - half_t) * x / blade_len  # blade mid-plane slopes from the handle centre to the tip
@@ -243,8 +245,8 @@ def _screwdriver() -> ObjectSpec:
              _mesh([(tip_x - 0.001, y, apothem + z) for y in (-0.003, 0.003) for z in (-0.003, 0.003)]
                    + [(tip_x + 0.012, y, apothem + z) for y in (-0.003, 0.003) for z in (-0.0004, 0.0004)])]
     return _recentred("screwdriver", [
-        PartSpec("screwdriver handle", tuple(handle), 0.05, FRICTION_RUBBER_GRIP, (0.95, 0.75, 0.10, 1.0)),
-        PartSpec("screwdriver shaft", tuple(shaft), 0.03, FRICTION_STEEL, (0.70, 0.72, 0.75, 1.0)),
+        PartSpec("screwdriver handle", tuple(handle), 0.07, FRICTION_RUBBER_GRIP, (0.95, 0.75, 0.10, 1.0)),
+        PartSpec("screwdriver shaft", tuple(shaft), 0.025, FRICTION_STEEL, (0.70, 0.72, 0.75, 1.0)),
     ], "flat-blade screwdriver lying on its hexagonal handle, 23 cm long")
 
 
