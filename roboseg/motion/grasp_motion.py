@@ -62,6 +62,8 @@ class GraspMotionConfig(Section):
     lift_speed_mps: float = Field(0.05, gt=0, description="TCP speed on the lift and place-back [m/s]")
     cartesian_acceleration_mps2: float = Field(0.25, gt=0, description="TCP acceleration on straight lines [m/s^2]")
     cartesian_jerk_mps3: float = Field(2.5, gt=0, description="TCP jerk on straight lines [m/s^3]")
+    transit_raise_m: float = Field(0.15, ge=0, description="height above the pre-grasp of the detour waypoint "
+                                                           "tried when the direct transit collides [m]")
     ik_branches: int = Field(4, ge=1, description="grasp IK solutions (branches) tried before giving up [-]")
     dt_s: float = Field(DEFAULT_CONTROL_PERIOD_S, gt=0, description="trajectory sample period [s]")
 
@@ -93,6 +95,7 @@ class GraspMotion:
     q_grasp: np.ndarray
     q_lift: np.ndarray
     segments: dict[str, MotionSegment]
+    lift_height_m: float = 0.0
     collision_checks: int = 0
     planning_time_s: float = 0.0
     ik_branch: int = 0
@@ -241,7 +244,7 @@ class GraspMotionPlanner:
         approach_traj = self._time_cartesian(APPROACH, approach_path, cfg.pregrasp_distance_m,
                                              cfg.approach_speed_mps)
         lift_traj = self._time_cartesian(LIFT, up, cfg.lift_height_m, cfg.lift_speed_mps)
-        to_pre = self._joint_segment(TO_PREGRASP, q_start, q_pre, opening, False)
+        to_pre = self._transit(q_start, q_pre, T_grasp, a, opening)
         segments = {
             TO_PREGRASP: MotionSegment(TO_PREGRASP, to_pre, opening, False, False),
             APPROACH: MotionSegment(APPROACH, approach_traj, opening, True, True),
@@ -249,7 +252,31 @@ class GraspMotionPlanner:
             PLACE: MotionSegment(PLACE, reversed_trajectory(lift_traj), opening, True, True),
             RETREAT: MotionSegment(RETREAT, reversed_trajectory(approach_traj), opening, True, True),
         }
-        return GraspMotion(T_grasp, a, opening, q_start.copy(), q_pre.copy(), q_grasp.copy(), up[-1].copy(), segments)
+        return GraspMotion(T_grasp, a, opening, q_start.copy(), q_pre.copy(), q_grasp.copy(), up[-1].copy(), segments,
+                           lift_height_m=cfg.lift_height_m)
+
+    def _transit(self, q_start: np.ndarray, q_pre: np.ndarray, T_grasp: Transform, a: np.ndarray,
+                 opening: float) -> JointTrajectory:
+        """start -> pre-grasp in joint space; if that sweeps through something, via a waypoint above the pre-grasp."""
+        try:
+            return self._joint_segment(TO_PREGRASP, q_start, q_pre, opening, False)
+        except MotionPlanningError as direct:
+            if direct.reason != "collision":
+                raise
+        m = T_grasp.matrix.copy()
+        m[:3, 3] += -a * self.cfg.pregrasp_distance_m + np.array([0.0, 0.0, self.cfg.transit_raise_m])
+        try:
+            q_up = self.model.ik(Transform(m, "base", "tcp"), "tcp", q_current=q_pre, accept=self._acceptor(opening)).q
+            first = self._joint_segment(TO_PREGRASP, q_start, q_up, opening, False)
+            second = self._joint_segment(TO_PREGRASP, q_up, q_pre, opening, False)
+        except (UnreachableError, MotionPlanningError) as exc:
+            raise MotionPlanningError(TO_PREGRASP, direct.reason, f"{direct.detail}; via a waypoint "
+                                      f"{self.cfg.transit_raise_m} m above the pre-grasp: {exc}", pairs=direct.pairs,
+                                      sample_index=direct.sample_index) from None
+        log.debug("transit to the pre-grasp goes via a raised waypoint")
+        return JointTrajectory(np.concatenate([first.times, first.times[-1] + second.times[1:]]),
+                               np.concatenate([first.positions, second.positions[1:]]),
+                               np.concatenate([first.velocities, second.velocities[1:]]))
 
     def _cartesian_path(self, stage: str, T0: Transform, direction: np.ndarray, length: float, q0: np.ndarray,
                         opening: float, allow_object: bool) -> list[np.ndarray]:
