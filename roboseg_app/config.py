@@ -16,6 +16,7 @@ from roboseg.config_base import Section
 from roboseg.errors import ConfigError
 from roboseg.perception.config import PerceptionConfig
 from roboseg.robot.config import RobotConfig
+from roboseg.scan.config import ScanConfig
 from roboseg.sim.config import CameraConfig, SimConfig
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -28,6 +29,7 @@ class RoboSegConfig(Section):
     seed: int = Field(0, description="seed of every random generator in a simulated run")
     robot: RobotConfig = Field(default_factory=RobotConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
+    scan: ScanConfig = Field(default_factory=ScanConfig)
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
 
