@@ -93,6 +93,28 @@ def test_concave_parts_are_several_convex_pieces():
     assert geo.points_inside_object(mug, np.array([[0.0, 0.0, 0.003]])).all()
 
 
+@pytest.mark.parametrize("name", ["mug", "big_pot", "double_handle_pot"])
+def test_containers_have_an_empty_cavity(name):
+    """Nothing (handle ends included) pokes into the cup: the cavity inside the wall ring is free."""
+    body = get_object(name).parts[0]
+    walls = [p for p in body.pieces if p.kind == "box"]
+    disc = next(p for p in body.pieces if p.kind == "cylinder")
+    axis = np.mean([p.pos for p in walls], axis=0)
+    r_in = min(np.linalg.norm(np.asarray(p.pos[:2]) - axis[:2]) - p.size[0] for p in walls)
+    z_lo, z_hi = disc.pos[2] + disc.size[1], max(p.pos[2] + p.size[2] for p in walls)
+    rng = np.random.default_rng(0)
+    n = 20000
+    r = (r_in - 1e-4) * np.sqrt(rng.uniform(size=n))
+    phi = rng.uniform(0, 2 * np.pi, n)
+    pts = np.stack([axis[0] + r * np.cos(phi), axis[1] + r * np.sin(phi), rng.uniform(z_lo + 1e-4, z_hi, n)], 1)
+    assert not geo.points_inside_object(get_object(name), pts, tol=0.0).any()
+    # ... while the wall ring and the bottom are closed: points just outside the cavity are inside the wall.
+    r_mid = r_in + min(p.size[0] for p in walls)  # mid-wall: beyond the inner polygon's corners
+    rim = np.stack([axis[0] + r_mid * np.cos(phi), axis[1] + r_mid * np.sin(phi),
+                    rng.uniform(z_lo, z_hi, n)], 1)
+    assert geo.points_inside_object(get_object(name), rim).all()
+
+
 def test_long_tools_lie_flat_with_liftable_handles():
     for name in ("hammer", "kitchen_knife", "screwdriver"):
         spec = get_object(name)

@@ -146,25 +146,33 @@ def _mug() -> ObjectSpec:
     ], "ceramic coffee mug, 82 mm diameter, 95 mm tall, D-shaped handle")
 
 
-def _side_loop(r_attach: float, direction: float, z: float, reach: float, half_span: float,
+def _side_loop(r_mid: float, r_out: float, direction: float, z: float, reach: float, half_span: float,
                radius: float) -> list[ConvexPiece]:
-    """A horizontal U-shaped loop handle sticking out of a cylindrical wall towards ``direction`` (rad)."""
+    """A horizontal U-shaped loop handle sticking out of a cylindrical wall towards ``direction`` (rad).
+
+    Each end starts with a short cylinder along the wall's normal, its flat end in the middle of the wall
+    (``r_mid``), so the handle neither pokes into the pot nor leaves a gap.
+    """
     c, s = np.cos(direction), np.sin(direction)
 
     def at(radial: float, tangential: float, dz: float = 0.0):
         return (radial * c - tangential * s, radial * s + tangential * c, z + dz)
 
-    # Ends attach at half_span along the wall; keep them within the wall thickness (radius r_attach).
-    r_end = np.sqrt(max(r_attach ** 2 - half_span ** 2, 0.0))
-    return _tube_chain([at(r_end, -half_span), at(r_attach + reach, -half_span * 0.8, 0.004),
-                        at(r_attach + reach, half_span * 0.8, 0.004), at(r_end, half_span)], radius)
+    ends = []
+    for sign in (-1.0, 1.0):
+        u = np.array([np.sqrt(r_mid ** 2 - half_span ** 2), sign * half_span]) / r_mid  # wall normal (radial)
+        stub = r_out + radius  # the stub leaves the wall before the loop bends
+        ends.append((at(*(r_mid * u)), at(*(stub * u))))
+    return _tube_chain([ends[0][0], ends[0][1], at(r_out + reach, -half_span * 0.8, 0.004),
+                        at(r_out + reach, half_span * 0.8, 0.004), ends[1][1], ends[1][0]], radius)
 
 
 def _big_pot() -> ObjectSpec:
     r_out, wall, h, bottom = 0.110, 0.004, 0.130, 0.005  # 22 cm stock pot, ~4.5 l
     body = _ring_wall(r_out, wall, 0.0, h, 24) + [_disc(r_out - wall / 2.0, 0.0, bottom)]
     r_mid = r_out - wall / 2.0
-    handles = [_side_loop(r_mid, d, h - 0.018, reach=0.032, half_span=0.030, radius=0.006) for d in (0.0, np.pi)]
+    handles = [_side_loop(r_mid, r_out, d, h - 0.018, reach=0.032, half_span=0.030, radius=0.006)
+               for d in (0.0, np.pi)]
     steel = (0.72, 0.74, 0.78, 1.0)
     return _recentred("big_pot", [
         PartSpec("big pot body", tuple(body), 1.30, FRICTION_STEEL, steel, graspable=False),
@@ -177,7 +185,8 @@ def _double_handle_pot() -> ObjectSpec:
     r_out, wall, h, bottom = 0.090, 0.004, 0.100, 0.005  # 18 cm casserole, ~2.4 l
     body = _ring_wall(r_out, wall, 0.0, h, 20) + [_disc(r_out - wall / 2.0, 0.0, bottom)]
     r_mid = r_out - wall / 2.0
-    handles = [_side_loop(r_mid, d, h - 0.022, reach=0.028, half_span=0.038, radius=0.0065) for d in (0.0, np.pi)]
+    handles = [_side_loop(r_mid, r_out, d, h - 0.022, reach=0.028, half_span=0.038, radius=0.0065)
+               for d in (0.0, np.pi)]
     return _recentred("double_handle_pot", [
         PartSpec("pot body", tuple(body), 0.90, FRICTION_STEEL, (0.60, 0.12, 0.12, 1.0), graspable=False),
         PartSpec("pot handle", tuple(handles[0]), 0.06, FRICTION_STEEL, (0.10, 0.10, 0.10, 1.0)),
