@@ -122,9 +122,10 @@ def test_prose_around_json(server, image, monkeypatch):
 
 
 def test_bare_names_made_self_contained(server, image, monkeypatch):
-    server.script(Reply(content=answer("kitchen knife", ["handle", "knife blade", "Handle "])))
+    server.script(Reply(content=answer("kitchen knife", ["handle", "knife blade", "Handle ", "blade"])))
     result = make(server, monkeypatch=monkeypatch).discover(image)
-    assert result.parts == ["kitchen knife handle", "kitchen knife blade"]
+    # "knife blade" names the object by its head noun and stays; "Handle " and "blade" repeat earlier parts
+    assert result.parts == ["kitchen knife handle", "knife blade"]
     assert any("'handle' -> 'kitchen knife handle'" in n for n in result.repaired)
     assert any("duplicate" in n for n in result.repaired)
 

@@ -2,7 +2,7 @@
 
 Repairs, each recorded as a note: strip code fences and surrounding prose (first JSON object), accept a bare string
 for ``parts``, drop empty / non-string / duplicate parts (case-insensitive), make each part name self-contained by
-prefixing the object name ("handle" -> "mug handle", "knife blade" -> "kitchen knife blade"), cap the list.
+prefixing the object name where a part does not name it ("handle" -> "mug handle"), cap the list.
 The rationale (``_cot``) is returned for the log only. Hopeless answers raise :class:`DiscoveryParseError`.
 """
 
@@ -41,23 +41,31 @@ def _words(text: str) -> list[str]:
 
 
 def make_self_contained(part: str, object_name: str) -> str:
-    """``part`` unchanged if it already names the object, else prefixed with it.
+    """``part`` unchanged if it already names the object, else prefixed with the object name.
 
-    A part that begins with the object name's tail is completed rather than doubled: object "kitchen knife",
-    part "knife blade" -> "kitchen knife blade". "spout of the watering can" already names the object.
+    A part names the object if it contains the object name or its head noun (the last word): with object
+    "kitchen knife", "knife blade" and "blade of the kitchen knife" stand on their own, "blade" becomes
+    "kitchen knife blade". This keeps the library's own names ("knife handle", "pot handle") unchanged.
     """
     obj_words, part_words = _words(object_name), _words(part)
     if not obj_words:
         return part
-    n = len(obj_words)
-    for i in range(len(part_words) - n + 1):
-        if part_words[i:i + n] == obj_words:
-            return part
-    for k in range(min(n, len(part_words)) - 1, 0, -1):
-        if obj_words[n - k:] == part_words[:k]:
-            head = " ".join(object_name.split()[: n - k])
-            return f"{head} {part}"
+    if obj_words[-1] in part_words:
+        return part
     return f"{object_name} {part}"
+
+
+_FILLER = frozenset({"of", "the", "a", "an", "s", "its"})
+
+
+def part_key(part: str, object_name: str) -> str:
+    """What makes two names the same part: their words minus the object's words and fillers, case-folded.
+
+    "knife blade", "kitchen knife blade" and "blade of the kitchen knife" all give "blade".
+    """
+    obj = set(_words(object_name))
+    rest = [w for w in _words(part) if w not in obj and w not in _FILLER]
+    return " ".join(rest or _words(part))
 
 
 def validate_answer(obj: dict, *, hint: str | None = None, max_parts: int = DEFAULT_MAX_PARTS,
@@ -97,7 +105,7 @@ def validate_answer(obj: dict, *, hint: str | None = None, max_parts: int = DEFA
         full = make_self_contained(name, object_name)
         if full != name:
             notes.append(f"renamed {name!r} -> {full!r} (self-contained)")
-        key = " ".join(_words(full))
+        key = part_key(full, object_name)
         if key in seen:
             notes.append(f"dropped duplicate part {full!r}")
             continue
