@@ -1,0 +1,454 @@
+"""Built-in antipodal grasp proposer for parallel-jaw grippers (works on any cloud: simulated or real).
+
+Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
+1. Drop table points (z below ``table_z + table_band``), thin the cloud to ``voxel_m`` (Open3D) and estimate
+   normals (Open3D, hybrid radius search) unless the caller supplies them. Normals need no consistent sign.
+2. Contact seeds: one random point per ``seed_spacing_m`` cell, so small parts (handles) get seeds as well as
+   large ones; at most ``max_seeds`` (seeded generator: the result is deterministic for a seed).
+3. Contact pairs: march from each seed along +n and -n; the first surface met (KD-tree nearest point within a
+   voxel of the ray) is the opposite contact q if both normals lie in the friction cone about the axis p->q and
+   the gripper can open that wide. Thin parts (blades, rims) also get a candidate across their local centroid.
+4. Frames: for every contact axis, ``approach_directions`` approach directions around it (the first one as close
+   to top-down as the axis allows) and each of ``insertion_depths_m`` (fingertips that far past the contact line).
+5. Rejection: the space each finger goes into must be free, not the inside of a solid (from there, some ray must
+   leave the cloud's bounding box without crossing the dilated occupied voxels); fingers (open by
+   ``finger_clearance_m`` beyond the contacts), palm and wrist, covered by spheres, must keep clear of the cloud
+   (looked up in its Euclidean distance field); no gripper box may go below the table.
+6. Score in [0, 1] = weighted antipodality (normals of the points at both fingers vs. the closing axis, mapped
+   through the friction cone), contact support (points at both fingers) and clearance (gap around the fingers).
+7. Greedy pose NMS (translation and rotation radius; a grasp turned half a turn about its approach is the same
+   grasp) and the top N, best first.
+
+Known limits: on a single-sided (partial) view of a solid the unseen inside looks free, so thin-part candidates can
+sit there; full scans (the mapper's) do not have this problem. Nothing beyond the table and the cloud is known.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from roboseg.grasping.config import GraspConfig
+from roboseg.grasping.grasp import BASE_FRAME, GRASP_FRAME, Grasp, frame_from_axes
+from roboseg.grasping.proposer import GraspProposer, check_points
+from roboseg.geometry.transforms import Transform
+
+log = logging.getLogger(__name__)
+
+# Fewer points than this after table removal and thinning cannot carry a grasp.
+MIN_CLOUD_POINTS = 10
+# Ray marching step along contact normals, in voxels; the KD-tree hit radius, in voxels (covers the gaps of a
+# voxel-thinned surface, whose points are at most a voxel diagonal apart).
+RAY_STEP_VOXELS = 0.5
+RAY_HIT_RADIUS_VOXELS = 0.8
+# Candidates narrower than this are widened to it (a sheet has no measurable thickness) [m].
+MIN_CONTACT_WIDTH_M = 0.002
+# Opening beyond the contacts that must remain on each side, past the contact tolerance [m].
+MIN_FINGER_GAP_M = 0.002
+# Gripper boxes are covered by spheres about this far apart (fingers / palm and wrist) [m]; the distance field
+# of the cloud then checks them cheaply.
+FINGER_SPHERE_SPACING_M = 0.012
+BODY_SPHERE_SPACING_M = 0.04
+# Free-space test: occupancy-grid dilation (cells) and escape directions (unit vectors, both signs of these).
+ESCAPE_DILATION_CELLS = 1
+_ESCAPE_AXES = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], float)
+ESCAPE_DIRECTIONS = np.concatenate([_ESCAPE_AXES, -_ESCAPE_AXES]) / np.linalg.norm(
+    np.concatenate([_ESCAPE_AXES, -_ESCAPE_AXES]), axis=1, keepdims=True)
+# Expected contact support: this fraction of a fully sampled finger pad counts as full support.
+SUPPORT_REFERENCE_FRACTION = 0.25
+# Chunk size (pairs) of the vectorised per-candidate neighbourhoods, to bound memory.
+PAIR_CHUNK = 2_000_000
+
+
+def _normalise(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, 1e-12)
+
+
+def _ball_pairs(tree: cKDTree, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centre index, point index) for all points within radii[k] of centres[k]."""
+    if len(centres) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    hits = tree.query_ball_point(centres, radii, return_sorted=False)
+    counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+    total = int(counts.sum())
+    idx = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=total)
+    return np.repeat(np.arange(len(centres)), counts), idx
+
+
+def _cover_box(centre, half, spacing: float) -> tuple[np.ndarray, float]:
+    """Sphere centres (n, 3) and one radius whose union covers the box (centre, half-extents) [m]."""
+    half = np.asarray(half, dtype=np.float64)
+    n = np.maximum(1, np.round(2.0 * half / spacing)).astype(int)
+    axes = [np.linspace(-h + h / k, h - h / k, k) for h, k in zip(half, n)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3) + np.asarray(centre)
+    return grid, float(np.linalg.norm(half / n))
+
+
+def _gripper_spheres(g) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Gripper collision spheres in (u from the fingertips along the approach, y, z) [m].
+
+    Fingers: y is a multiple of the finger mid-plane offset (+1 / -1), set per candidate from its opening.
+    Palm and wrist: absolute y. Returns finger centres (F, 3), radii (F,), body centres (B, 3), radii (B,).
+    """
+    f, fr = _cover_box((-g.finger_depth_m / 2, 0.0, 0.0),
+                       (g.finger_depth_m / 2, g.finger_thickness_m / 2, g.finger_height_m / 2),
+                       FINGER_SPHERE_SPACING_M)
+    f = np.concatenate([f + [0, 1, 0], f + [0, -1, 0]])  # y = 0 +/- 1 (scaled by the mid-plane offset)
+    palm, pr = _cover_box((-g.finger_depth_m - g.palm_depth_m / 2, 0.0, 0.0),
+                          (g.palm_depth_m / 2, g.palm_width_m / 2, g.palm_height_m / 2), BODY_SPHERE_SPACING_M)
+    body = [palm]
+    radii = [np.full(len(palm), pr)]
+    if g.wrist_length_m > 0:
+        wrist, wr = _cover_box((-g.finger_depth_m - g.palm_depth_m - g.wrist_length_m / 2, 0.0, 0.0),
+                               (g.wrist_length_m / 2, g.wrist_width_m / 2, g.wrist_width_m / 2),
+                               BODY_SPHERE_SPACING_M)
+        body.append(wrist)
+        radii.append(np.full(len(wrist), wr))
+    return f, np.full(len(f), fr), np.concatenate(body), np.concatenate(radii)
+
+
+class _Grid:
+    """Occupancy grid of a cloud with its distance field (m) and a free-space (escape) test.
+
+    Lookups go through ``scipy.ndimage.map_coordinates`` (order 0: the value of the cell a point falls in)."""
+
+    def __init__(self, P: np.ndarray, cell: float, pad: float, floor_z: float):
+        self.cell = cell
+        self.floor_z = floor_z
+        self.lo = P.min(axis=0) - pad
+        self.dims = np.ceil((P.max(axis=0) + pad - self.lo) / cell).astype(int) + 1
+        occ = np.zeros(self.dims, bool)
+        ijk = np.floor((P - self.lo) / cell).astype(int)
+        occ[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        self.edt = (ndimage.distance_transform_edt(~occ) * cell).astype(np.float32)
+        self.solid = ndimage.binary_dilation(occ, iterations=ESCAPE_DILATION_CELLS).astype(np.uint8)
+
+    def _lookup(self, volume: np.ndarray, q: np.ndarray, outside: float) -> np.ndarray:
+        coords = ((q.reshape(-1, 3) - self.lo) / self.cell - 0.5).T  # cell centres sit at integer coordinates
+        return ndimage.map_coordinates(volume, coords, order=0, mode="constant", cval=outside, prefilter=False)
+
+    def distance(self, q: np.ndarray) -> np.ndarray:
+        """Distance (m) from each query point's cell to the nearest occupied cell; inf outside the grid (the grid
+        pad exceeds every collision sphere, so outside means free)."""
+        return self._lookup(self.edt, q, np.inf).reshape(q.shape[:-1])
+
+    def escape_free(self, test: np.ndarray) -> np.ndarray:
+        """True where a test point is outside the solid: it is not in an occupied (dilated) cell and some ray from
+        it leaves the grid without entering one or going below the floor (the table is solid too)."""
+        free = np.zeros(len(test), bool)
+        if len(test) == 0:
+            return free
+        step = self.cell * (2 * ESCAPE_DILATION_CELLS)  # the dilated shell is thicker than a step
+        ts = np.arange(0, int(np.ceil(np.linalg.norm(self.dims) * self.cell / step)) + 1) * step
+        chunk = max(1, PAIR_CHUNK // (len(ESCAPE_DIRECTIONS) * len(ts)))
+        for s0 in range(0, len(test), chunk):
+            t = test[s0:s0 + chunk]
+            samp = t[:, None, None, :] + ESCAPE_DIRECTIONS[None, :, None, :] * ts[None, None, :, None]
+            hit = self._lookup(self.solid, samp, 0).reshape(samp.shape[:-1]).astype(bool)
+            hit |= samp[..., 2] < self.floor_z
+            start_solid = hit[:, 0, 0]
+            free[s0:s0 + chunk] = ~start_solid & ~hit.any(axis=2).all(axis=1)
+        return free
+
+
+class AntipodalProposer(GraspProposer):
+    """Antipodal contact-pair sampling with gripper collision checks (module docstring)."""
+
+    name = "antipodal"
+
+    def __init__(self, cfg: GraspConfig | None = None):
+        super().__init__(cfg)
+        self.last_timing: dict[str, float] = {}
+        self.last_counts: dict[str, int] = {}
+
+    # ------------------------------------------------------------------------------------------
+    def propose(self, points, colours=None, *, normals=None, rng: np.random.Generator | None = None) -> list[Grasp]:
+        t0 = time.perf_counter()
+        a = self.cfg.antipodal
+        rng = rng if rng is not None else np.random.default_rng(self.cfg.seed)
+        pts, _, nrm = check_points(points, colours, normals)
+        above = pts[:, 2] > self.cfg.table_z_m + a.table_band_m
+        pts = pts[above]
+        nrm = None if nrm is None else nrm[above]
+        if len(pts) < MIN_CLOUD_POINTS:
+            log.info("antipodal: %d points above the table, too few for a grasp", len(pts))
+            return []
+        P, N = self._prepare(pts, nrm)
+        if len(P) < MIN_CLOUD_POINTS:
+            return []
+        tree = cKDTree(P)
+        f_uyz, f_r, b_uyz, b_r = _gripper_spheres(self.cfg.gripper)
+        grid = _Grid(P, a.voxel_m, pad=float(max(f_r.max(), b_r.max())) + 2 * a.voxel_m, floor_z=self.cfg.table_z_m)
+        t1 = time.perf_counter()
+        seeds = self._seeds(P, rng)
+        C1, Y1, W1 = self._pairs(P, N, tree, seeds)
+        C2, Y2, W2 = self._thin(P, N, tree, seeds)
+        C = np.concatenate([C1, C2])
+        Y = np.concatenate([Y1, Y2])
+        Wp = np.concatenate([W1, W2])
+        kind = np.array(["pair"] * len(C1) + ["thin"] * len(C2))
+        t2 = time.perf_counter()
+        self.last_counts = {"points": len(P), "seeds": len(seeds), "pairs": len(C1), "thin": len(C2)}
+        grasps = self._evaluate(P, N, tree, grid, C, Y, Wp, kind)
+        t3 = time.perf_counter()
+        self.last_timing = {"prepare_s": t1 - t0, "contacts_s": t2 - t1, "evaluate_s": t3 - t2,
+                            "total_s": t3 - t0}
+        log.info("antipodal: %d points -> %d thinned, %d seeds, %d contact axes (%d pairs, %d thin), "
+                 "%d grasps in %.3f s", len(pts), len(P), len(seeds), len(C), len(C1), len(C2), len(grasps),
+                 t3 - t0)
+        return grasps
+
+    # --- 1. cloud preparation -------------------------------------------------------------------
+    def _prepare(self, pts: np.ndarray, nrm: np.ndarray | None):
+        import open3d as o3d
+
+        a = self.cfg.antipodal
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        if nrm is not None:
+            pcd.normals = o3d.utility.Vector3dVector(_normalise(np.asarray(nrm, dtype=np.float64)))
+        down = pcd.voxel_down_sample(a.voxel_m)
+        if nrm is None:
+            down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=a.normal_radius_m,
+                                                                      max_nn=a.normal_max_nn))
+        return np.asarray(down.points), _normalise(np.asarray(down.normals))
+
+    # --- 2. seeds ----------------------------------------------------------------------------
+    def _seeds(self, P: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        a = self.cfg.antipodal
+        cell = np.floor(P / a.seed_spacing_m).astype(np.int64)
+        _, inv = np.unique(cell, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        order = np.lexsort((rng.random(len(P)), inv))
+        first = np.ones(len(order), bool)
+        first[1:] = inv[order][1:] != inv[order][:-1]
+        seeds = np.sort(order[first])
+        if len(seeds) > a.max_seeds:
+            seeds = np.sort(rng.choice(seeds, a.max_seeds, replace=False))
+        return seeds
+
+    def _max_contact_width(self) -> float:
+        a, g = self.cfg.antipodal, self.cfg.gripper
+        return g.max_opening_m - 2.0 * (a.contact_tolerance_m + MIN_FINGER_GAP_M)
+
+    # --- 3. contact axes -----------------------------------------------------------------------
+    def _pairs(self, P, N, tree, seeds):
+        a = self.cfg.antipodal
+        w_max = self._max_contact_width()
+        step = a.voxel_m * RAY_STEP_VOXELS
+        ts = np.arange(a.min_width_m, w_max + step, step)
+        p, n = P[seeds], N[seeds]
+        dirs = np.stack([n, -n], axis=1)  # (S, 2, 3)
+        samples = p[:, None, None, :] + dirs[:, :, None, :] * ts[None, None, :, None]
+        dist, j = tree.query(samples.reshape(-1, 3), k=1, distance_upper_bound=a.voxel_m * RAY_HIT_RADIUS_VOXELS)
+        S, T = len(seeds), len(ts)
+        hit = np.isfinite(dist).reshape(S, 2, T)
+        j = np.where(hit.reshape(-1), j, 0).reshape(S, 2, T)
+        # the first surface met along each ray is the only possible opposite contact
+        first = hit.argmax(axis=2)  # (S, 2)
+        any_hit = hit.any(axis=2)
+        q_idx = np.take_along_axis(j, first[..., None], axis=2)[..., 0]
+        q = P[q_idx]
+        d = q - p[:, None, :]
+        length = np.linalg.norm(d, axis=-1)
+        dh = d / np.maximum(length, 1e-12)[..., None]
+        cos_cone = np.cos(a.friction_cone_rad)
+        ok = (any_hit & (length >= a.min_width_m) & (length <= w_max)
+              & (np.abs(np.sum(n[:, None, :] * dh, axis=-1)) >= cos_cone)
+              & (np.abs(np.sum(N[q_idx] * dh, axis=-1)) >= cos_cone))
+        s_i, d_i = np.nonzero(ok)
+        centres = 0.5 * (p[s_i] + q[s_i, d_i])
+        return centres, dh[s_i, d_i], length[s_i, d_i]
+
+    def _thin(self, P, N, tree, seeds):
+        """Candidates across thin structures: the local extent along the normal is below ``thin_max_width_m``.
+
+        Flat faces of solids qualify too; the free-space test rejects them (one finger would be inside)."""
+        a = self.cfg.antipodal
+        p, n = P[seeds], N[seeds]
+        k, idx = _ball_pairs(tree, p, np.full(len(seeds), a.normal_radius_m))
+        proj = np.sum((P[idx] - p[k]) * n[k], axis=1)
+        lo = np.full(len(seeds), np.inf)
+        hi = np.full(len(seeds), -np.inf)
+        np.minimum.at(lo, k, proj)
+        np.maximum.at(hi, k, proj)
+        thickness = hi - lo
+        sel = np.nonzero(thickness <= a.thin_max_width_m)[0]
+        centres = p[sel] + n[sel] * (0.5 * (hi[sel] + lo[sel]))[:, None]
+        return centres, n[sel], np.maximum(thickness[sel], MIN_CONTACT_WIDTH_M)
+
+    # --- 4.-7. frames, checks, score, NMS --------------------------------------------------------
+    def _evaluate(self, P, N, tree, grid: "_Grid", C, Y, Wp, kind) -> list[Grasp]:
+        a, g = self.cfg.antipodal, self.cfg.gripper
+        tol = a.contact_tolerance_m
+        clearance = np.minimum(a.finger_clearance_m, (g.max_opening_m - Wp) / 2.0)
+        w_open = Wp + 2.0 * clearance
+        # the fingers go into free space (not the inside of a solid), and the gripper can open wide enough
+        offs = (w_open / 2.0 + g.finger_thickness_m / 2.0)[:, None]
+        free = grid.escape_free(np.concatenate([C + Y * offs, C - Y * offs]))
+        ok_axis = (free[: len(C)] & free[len(C):]) & (clearance >= tol + MIN_FINGER_GAP_M)
+        C, Y, Wp, w_open, kind = C[ok_axis], Y[ok_axis], Wp[ok_axis], w_open[ok_axis], kind[ok_axis]
+        K = len(C)
+        self.last_counts["axes_free"] = K
+        if K == 0:
+            return []
+        depths = np.sort(np.asarray(a.insertion_depths_m, dtype=np.float64))
+        n_phi, n_d = a.approach_directions, len(depths)
+        phis = 2.0 * np.pi * np.arange(n_phi) / n_phi
+        h2 = g.finger_height_m / 2.0
+        margin = max(a.finger_clearance_m, 1e-6)  # clearance scoring range
+
+        # basis around each axis: e1 = the world "down" direction projected off the axis (phi = 0 is top-down)
+        down = np.array([0.0, 0.0, -1.0])
+        e1 = down - (Y @ down)[:, None] * Y
+        degenerate = np.linalg.norm(e1, axis=1) < 1e-3
+        alt = np.array([1.0, 0.0, 0.0])
+        e1[degenerate] = alt - (Y[degenerate] @ alt)[:, None] * Y[degenerate]
+        e1 = _normalise(e1)
+        e2 = np.cross(Y, e1)
+
+        # --- grasped surface: points in the closing region (small neighbourhood of each contact centre)
+        radius = np.sqrt((Wp / 2.0 + tol) ** 2 + depths.max() ** 2 + h2 ** 2)
+        k_idx, j_idx = _ball_pairs(tree, C, radius)
+        rel = P[j_idx] - C[k_idx]
+        yv = np.einsum("ij,ij->i", rel, Y[k_idx])
+        av = np.einsum("ij,ij->i", rel, e1[k_idx])
+        bv = np.einsum("ij,ij->i", rel, e2[k_idx])
+        ny = np.abs(np.einsum("ij,ij->i", N[j_idx], Y[k_idx]))
+        band = max(tol, a.voxel_m)
+        in_y = np.abs(yv) <= (Wp / 2.0 + tol)[k_idx]
+        plus = in_y & (yv >= (Wp / 2.0 - band)[k_idx])
+        minus = in_y & (yv <= -(Wp / 2.0 - band)[k_idx])
+        # contact points: in the band at a finger and with a normal inside the friction cone about the axis
+        aligned = ny >= np.cos(a.friction_cone_rad)
+
+        # --- gripper as spheres (fingers, palm, wrist), checked against the cloud's distance field, for all
+        # (approach, depth, axis) frames at once
+        f_uyz, f_r, b_uyz, b_r = _gripper_spheres(g)
+        n_f = len(f_r)
+        sph_u = np.concatenate([f_uyz[:, 0], b_uyz[:, 0]])
+        sph_z = np.concatenate([f_uyz[:, 2], b_uyz[:, 2]])
+        sph_r = np.concatenate([f_r, b_r])
+        y_finger = w_open / 2.0 + g.finger_thickness_m / 2.0  # finger mid-plane, per axis
+        sph_y = np.concatenate([f_uyz[None, :, 1] * y_finger[:, None], np.broadcast_to(b_uyz[:, 1], (K, len(b_r)))],
+                               axis=1)  # (K, S)
+        cs, sn = np.cos(phis), np.sin(phis)
+        x = cs[:, None, None] * e1[None] + sn[:, None, None] * e2[None]  # (n_phi, K, 3)
+        z = sn[:, None, None] * e1[None] - cs[:, None, None] * e2[None]
+        base = (C[None, :, None, :] + sph_u[None, None, :, None] * x[:, :, None, :]
+                + sph_y[None, :, :, None] * Y[None, :, None, :] + sph_z[None, None, :, None] * z[:, :, None, :])
+        centres = base[:, None] + depths[None, :, None, None, None] * x[:, None, :, None, :]  # (n_phi, n_d, K, S, 3)
+        clear = grid.distance(centres) - sph_r  # (n_phi, n_d, K, S)
+        slack = grid.cell / 2.0  # distance-field quantisation
+        collide = clear.min(axis=-1) < -slack
+        min_gap = np.clip(clear[..., :n_f].min(axis=-1) + slack, 0.0, margin)
+        shape = collide.shape
+
+        # --- contact counts per frame: band points at each finger inside the closing region (|u| <= depth). A
+        # point inside the region at one depth is inside at every larger one: count at the smallest, then cumsum.
+        u = np.abs(cs[:, None] * av[None] + sn[:, None] * bv[None])  # (n_phi, pairs)
+        in_z = np.abs(sn[:, None] * av[None] - cs[:, None] * bv[None]) <= h2
+        d_first = np.searchsorted(depths, u, side="left")
+        inside = in_z & (d_first < n_d)
+        key = (np.arange(n_phi)[:, None] * K + k_idx[None]) * n_d + d_first
+
+        def count(mask):
+            m = inside & mask[None]
+            c = np.bincount(key[m], minlength=n_phi * K * n_d).reshape(n_phi, K, n_d).cumsum(axis=2)
+            return c.transpose(0, 2, 1).astype(np.float64)
+
+        n_plus, n_minus = count(plus), count(minus)
+        s_plus, s_minus = count(plus & aligned), count(minus & aligned)
+
+        table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
+
+        # --- validity and score: both fingers need aligned contacts (s_plus / s_minus count them)
+        valid = (~collide & table_ok & (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points))
+        self.last_counts.update(frames=int(valid.size), collision_free=int((~collide & table_ok).sum()),
+                                valid=int(valid.sum()))
+        # antipodality: the share of band points whose normals lie in the cone, the worse finger counts
+        s_antip = np.minimum(s_plus / np.maximum(n_plus, 1), s_minus / np.maximum(n_minus, 1))
+        area = 2.0 * depths[None, :, None] * g.finger_height_m
+        n_ref = np.maximum(a.min_contact_points, SUPPORT_REFERENCE_FRACTION * area / a.voxel_m ** 2)
+        s_support = np.clip(np.minimum(s_plus, s_minus) / n_ref, 0.0, 1.0)
+        s_clear = min_gap / margin
+        wts = np.asarray(a.weights, dtype=np.float64)
+        wts = wts / wts.sum()
+        score = wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear
+
+        pi, di, ki = np.nonzero(valid)
+        if len(ki) == 0:
+            return []
+        c, s = np.cos(phis[pi]), np.sin(phis[pi])
+        x = c[:, None] * e1[ki] + s[:, None] * e2[ki]
+        origin = C[ki] + x * depths[di][:, None]
+        T = frame_from_axes(x, Y[ki], origin)
+        sc = score[pi, di, ki]
+        keep = self._nms(T, C[ki], sc)
+        out = []
+        for m in keep:
+            k = ki[m]
+            out.append(Grasp(Transform(T[m], BASE_FRAME, GRASP_FRAME), float(w_open[k]), float(2 * depths[di[m]]),
+                             float(g.finger_height_m), float(sc[m]), self.name,
+                             meta={"kind": str(kind[k]), "contact_width_m": float(Wp[k]),
+                                   "antipodality": float(s_antip[pi[m], di[m], k]),
+                                   "support": float(s_support[pi[m], di[m], k]),
+                                   "clearance": float(s_clear[pi[m], di[m], k])}))
+        return out
+
+    def _table_ok(self, C, Y, e1, e2, phis, depths, w_open) -> np.ndarray:
+        """(n_phi, n_depth, K) True where every gripper box stays above the table plus clearance."""
+        a, g = self.cfg.antipodal, self.cfg.gripper
+        limit = self.cfg.table_z_m + a.table_clearance_m
+        yz = np.abs(Y[:, 2])
+        out = np.ones((len(phis), len(depths), len(C)), bool)
+        for i, phi in enumerate(phis):
+            c, s = np.cos(phi), np.sin(phi)
+            xz = c * e1[:, 2] + s * e2[:, 2]
+            zz = s * e1[:, 2] - c * e2[:, 2]
+            for di, dep in enumerate(depths):
+                boxes = [  # (centre along x, centre along y, half x, half y, half z)
+                    (dep - g.finger_depth_m / 2, w_open / 2 + g.finger_thickness_m / 2, g.finger_depth_m / 2,
+                     g.finger_thickness_m / 2, g.finger_height_m / 2),
+                    (dep - g.finger_depth_m - g.palm_depth_m / 2, 0.0, g.palm_depth_m / 2, g.palm_width_m / 2,
+                     g.palm_height_m / 2),
+                    (dep - g.finger_depth_m - g.palm_depth_m - g.wrist_length_m / 2, 0.0, g.wrist_length_m / 2,
+                     g.wrist_width_m / 2, g.wrist_width_m / 2),
+                ]
+                lowest = np.full(len(C), np.inf)
+                for cx, cy, hx, hy, hz in boxes:
+                    base = C[:, 2] + cx * xz
+                    spread = hx * np.abs(xz) + hy * yz + hz * np.abs(zz)
+                    # fingers sit on both sides of the axis: the lower one counts
+                    lowest = np.minimum(lowest, base - np.abs(cy * Y[:, 2]) - spread)
+                out[i, di] = lowest >= limit
+        return out
+
+    def _nms(self, T: np.ndarray, centres: np.ndarray, score: np.ndarray) -> list[int]:
+        a = self.cfg.antipodal
+        order = np.argsort(-score, kind="stable")
+        R = T[:, :3, :3]
+        alive = np.ones(len(order), bool)
+        keep: list[int] = []
+        cos_lim = np.cos(a.nms_angle_rad)
+        Rs, cs = R[order], centres[order]
+        for n, m in enumerate(order):
+            if not alive[n]:
+                continue
+            keep.append(int(m))
+            if len(keep) >= a.top_n:
+                break
+            rest = slice(n + 1, None)
+            close = np.linalg.norm(cs[rest] - cs[n], axis=1) < a.nms_distance_m
+            # rotation angle via trace; a half turn about x (fingers swapped) is the same grasp
+            tr = np.einsum("ij,kij->k", Rs[n], Rs[rest])
+            tr_flip = tr - 2.0 * (np.einsum("i,ki->k", Rs[n][:, 1], Rs[rest][:, :, 1])
+                                  + np.einsum("i,ki->k", Rs[n][:, 2], Rs[rest][:, :, 2]))
+            cos_a = (np.maximum(tr, tr_flip) - 1.0) / 2.0
+            alive[rest] &= ~(close & (cos_a >= cos_lim))
+        return keep
