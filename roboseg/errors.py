@@ -237,3 +237,16 @@ class SafetyViolation(RoboSegError):
 
 class SafetyStop(DeviceError):
     """The robot controller is in a protective or emergency stop (or the operator interrupted the motion)."""
+
+
+# --- grasping (grasp proposals, part indexing, selection) ---------------------------------------------------------
+class GraspBackendError(RoboSegError):
+    """A grasp proposer backend that cannot run: checkpoint missing, SDK failure."""
+
+    def __init__(self, backend: str, reason: str, *, fix: str = ""):
+        self.backend, self.reason, self.fix = backend, reason, fix
+        super().__init__(f"grasp proposer {backend!r}: {reason}" + (f"; {fix}" if fix else ""))
+
+
+class LicenseError(GraspBackendError):
+    """A licensed SDK (AnyGrasp) whose licence is missing or invalid on this machine."""
