@@ -20,7 +20,7 @@ from roboseg.perception.image_io import check_rgb
 
 log = logging.getLogger(__name__)
 
-_TEMPLATES = ("{tail} of the {obj}", "{obj}'s {tail}", "the {obj} {tail}")
+_TEMPLATES = ("{tail} of the {obj}", "{obj}'s {tail}", "{tail} on the {obj}")
 
 
 def display_name(object_name: str) -> str:
