@@ -53,42 +53,75 @@ def depth_discontinuities(depth: np.ndarray, threshold_m: float) -> np.ndarray:
     return bad & (depth > 0)
 
 
-def depth_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Unit surface normals (H, W, 3) in the camera frame from a depth image (m), facing the camera,
-    and a mask of pixels where they are defined (the pixel and its 4-neighbours have depth)."""
+def _diff_u(a: np.ndarray) -> np.ndarray:
+    g = np.empty_like(a)
+    g[:, 1:-1] = (a[:, 2:] - a[:, :-2]) * 0.5
+    g[:, 0] = a[:, 1] - a[:, 0]
+    g[:, -1] = a[:, -1] - a[:, -2]
+    return g
+
+
+def _diff_v(a: np.ndarray) -> np.ndarray:
+    g = np.empty_like(a)
+    g[1:-1] = (a[2:] - a[:-2]) * 0.5
+    g[0] = a[1] - a[0]
+    g[-1] = a[-1] - a[-2]
+    return g
+
+
+def _normal_terms(depth: np.ndarray, intrinsics: CameraIntrinsics):
+    """Unnormalised normals (nx, ny, nz) from central differences of the back-projected points, the ray
+    components (xr, yr, 1) and where the normal is defined (the pixel and its 4-neighbours have depth)."""
     h, w = depth.shape
-    u = np.arange(w, dtype=np.float64)[None, :]
-    v = np.arange(h, dtype=np.float64)[:, None]
-    z = depth.astype(np.float64)
-    P = np.stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z], axis=-1)
-    dPdu = np.gradient(P, axis=1)
-    dPdv = np.gradient(P, axis=0)
-    n = np.cross(dPdu, dPdv)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    n = n / np.maximum(norm, 1e-12)
-    # orient towards the camera (the view ray is +P)
-    flip = np.sum(n * P, axis=-1) > 0
-    n[flip] *= -1.0
+    xr = ((np.arange(w, dtype=np.float32) - intrinsics.cx) / intrinsics.fx)[None, :]
+    yr = ((np.arange(h, dtype=np.float32) - intrinsics.cy) / intrinsics.fy)[:, None]
+    z = depth.astype(np.float32)
+    x, y = z * xr, z * yr
+    xu, yu, zu = _diff_u(x), _diff_u(y), _diff_u(z)
+    xv, yv, zv = _diff_v(x), _diff_v(y), _diff_v(z)
+    nx = yu * zv - zu * yv
+    ny = zu * xv - xu * zv
+    nz = xu * yv - yu * xv
     valid = depth > 0
     ok = valid.copy()
     ok[1:, :] &= valid[:-1, :]
     ok[:-1, :] &= valid[1:, :]
     ok[:, 1:] &= valid[:, :-1]
     ok[:, :-1] &= valid[:, 1:]
+    return (nx, ny, nz), (xr, yr), ok
+
+
+def depth_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Unit surface normals (H, W, 3) in the camera frame from a depth image (m), facing the camera,
+    and a mask of pixels where they are defined (the pixel and its 4-neighbours have depth)."""
+    (nx, ny, nz), (xr, yr), ok = _normal_terms(depth, intrinsics)
+    n = np.stack([nx, ny, nz], axis=-1).astype(np.float64)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    n /= np.maximum(norm, 1e-12)
+    facing_away = (nx * xr + ny * yr + nz) > 0  # the view ray is +P: normals must point against it
+    n[facing_away] *= -1.0
     return n, ok & (norm[..., 0] > 0)
 
 
 def incidence_angle(depth: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Angle (rad) between each pixel's view ray and its surface normal, and where it is defined."""
-    n, ok = depth_normals(depth, intrinsics)
-    h, w = depth.shape
-    u = np.arange(w, dtype=np.float64)[None, :]
-    v = np.arange(h, dtype=np.float64)[:, None]
-    ray = np.stack(np.broadcast_arrays((u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
-                                       np.ones((h, w))), axis=-1)
-    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
-    cos = np.clip(-np.sum(n * ray, axis=-1), -1.0, 1.0)
-    return np.arccos(cos), ok
+    (nx, ny, nz), (xr, yr), ok = _normal_terms(depth, intrinsics)
+    dot = np.abs(nx * xr + ny * yr + nz).astype(np.float64)
+    n2 = (nx * nx + ny * ny + nz * nz).astype(np.float64)
+    r2 = (xr * xr + yr * yr + 1.0).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.clip(dot / np.sqrt(n2 * r2), 0.0, 1.0)
+    return np.arccos(np.nan_to_num(cos, nan=1.0)), ok & (n2 > 0)
+
+
+def grazing_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, max_angle_rad: float) -> np.ndarray:
+    """Pixels seen at an incidence angle above ``max_angle_rad`` (fast: compares squared cosines, float32)."""
+    (nx, ny, nz), (xr, yr), ok = _normal_terms(depth, intrinsics)
+    dot = nx * xr + ny * yr + nz
+    n2 = nx * nx + ny * ny + nz * nz
+    r2 = xr * xr + yr * yr + np.float32(1.0)
+    c2 = np.float32(math.cos(max_angle_rad) ** 2)
+    return ok & (n2 > 0) & (dot * dot < c2 * n2 * r2)
 
 
 class DepthNoiseModel:
@@ -107,8 +140,7 @@ class DepthNoiseModel:
         """Pixels a stereo sensor would not report (before noise): discontinuities, grazing, out of range."""
         cfg = self.cfg
         bad = depth_discontinuities(depth, cfg.discontinuity_threshold_m)
-        angle, ok = incidence_angle(depth, intrinsics)
-        bad |= ok & (angle > math.radians(cfg.grazing_angle_deg))
+        bad |= grazing_mask(depth, intrinsics, math.radians(cfg.grazing_angle_deg))
         bad |= (depth > 0) & ((depth < cfg.min_range_m) | (depth > cfg.max_range_m))
         return bad
 
@@ -120,11 +152,11 @@ class DepthNoiseModel:
         cfg = self.cfg
         bad = self.invalid_mask(depth, intrinsics) | (depth <= 0)
         z = depth.astype(np.float64)
-        noisy = z + self.rng.standard_normal(z.shape) * stereo_sigma_m(z, cfg, self.fx_px)
+        noisy = z + self.rng.standard_normal(z.shape, dtype=np.float32) * stereo_sigma_m(z, cfg, self.fx_px)
         if cfg.quantisation_m > 0:
             noisy = np.round(noisy / cfg.quantisation_m) * cfg.quantisation_m
         if cfg.dropout_rate > 0:
-            bad |= self.rng.random(z.shape) < cfg.dropout_rate
+            bad |= self.rng.random(z.shape, dtype=np.float32) < cfg.dropout_rate
         bad |= (noisy < cfg.min_range_m) | (noisy > cfg.max_range_m)
         noisy[bad] = 0.0
         return noisy.astype(np.float32)

@@ -63,23 +63,61 @@ class TwinRenderer:
             self._renderer.close()
             self._renderer = None
 
-    def render(self) -> RenderOutput:
-        """Render the current state (call after ``mj_forward`` / ``mj_step``, which the twin does)."""
+    def update(self) -> None:
+        """Load the twin's current state into the scene (after ``mj_forward`` / ``mj_step``, which the twin does)."""
         if self._renderer is None:
             raise SimulationError("renderer already closed")
+        self._renderer.update_scene(self.twin.data, camera=self.twin.scene.camera_id, scene_option=self._option)
+
+    def colour(self) -> np.ndarray:
+        """uint8 (H, W, 3) RGB of the scene last loaded by :meth:`update`."""
+        return self._renderer.render().copy()
+
+    def _segmentation(self) -> np.ndarray:
         r = self._renderer
-        r.update_scene(self.twin.data, camera=self.twin.scene.camera_id, scene_option=self._option)
-        colour = r.render().copy()
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
         r.enable_segmentation_rendering()
-        seg = r.render()
-        r.disable_segmentation_rendering()
-        obj_id, obj_type = seg[..., 0], seg[..., 1]
-        hit = obj_id >= 0
+        try:
+            return r.render()
+        finally:
+            r.disable_segmentation_rendering()
+
+    def depth(self, seg: np.ndarray | None = None) -> np.ndarray:
+        """float32 (H, W) z-depth (m), 0 where nothing was hit; ``seg`` (from :meth:`labels`' pass) is reused."""
+        r = self._renderer
+        r.enable_depth_rendering()
+        try:
+            depth = r.render().astype(np.float32)
+        finally:
+            r.disable_depth_rendering()
+        hit = (seg if seg is not None else self._segmentation())[..., 0] >= 0
         depth[~hit | (depth >= self._far_m)] = 0.0
-        is_geom = hit & (obj_type == self._geom_type)
-        idx = np.where(is_geom, obj_id, len(self._geom_part) - 1)
-        labels = self._geom_part[idx]
-        return RenderOutput(colour=colour, depth=depth, labels=labels.astype(np.int32), intrinsics=self.intrinsics)
+        return depth
+
+    def labels(self, seg: np.ndarray | None = None) -> np.ndarray:
+        """int32 (H, W) part index per pixel, -1 where the pixel shows anything but the object."""
+        seg = self._segmentation() if seg is None else seg
+        obj_id, obj_type = seg[..., 0], seg[..., 1]
+        is_geom = (obj_id >= 0) & (obj_type == self._geom_type)
+        return self._geom_part[np.where(is_geom, obj_id, len(self._geom_part) - 1)].astype(np.int32)
+
+    def render(self) -> RenderOutput:
+        """Colour, depth and labels of the current state: three passes over one scene update."""
+        self.update()
+        colour = self.colour()
+        seg = self._segmentation()
+        return RenderOutput(colour=colour, depth=self.depth(seg), labels=self.labels(seg), intrinsics=self.intrinsics)
+
+
+def gl_info(renderer: "TwinRenderer") -> dict:
+    """The OpenGL implementation behind ``renderer`` (e.g. Mesa llvmpipe on CPU vs. a GPU driver); informative."""
+    out = {"MUJOCO_GL": os.environ.get("MUJOCO_GL")}
+    try:
+        from OpenGL import GL  # PyOpenGL: a dependency of MuJoCo's EGL/OSMesa contexts
+
+        ctx = getattr(renderer._renderer, "_gl_context", None)
+        if ctx is not None:
+            ctx.make_current()
+        out.update(renderer=GL.glGetString(GL.GL_RENDERER).decode(), version=GL.glGetString(GL.GL_VERSION).decode())
+    except Exception as exc:  # noqa: BLE001 - informative only, never fatal
+        out["error"] = f"{type(exc).__name__}: {exc}"
+    return out
