@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 # A trajectory must start this close (rad, per joint) to where the arm is: a real controller would jump.
 TRAJECTORY_START_TOLERANCE_RAD = 0.02
 # The gripper reports an object when it stalls this far (m) above a closing target.
-OBJECT_DETECT_MARGIN_M = 0.002
+OBJECT_DETECT_MARGIN_M = 0.0005
 # Extra time (s) a blocking gripper move may take beyond stroke / speed before it counts as finished.
 GRIPPER_SETTLE_TIMEOUT_S = 1.0
 # Consecutive control periods at rest that end a blocking gripper move.
@@ -104,6 +104,7 @@ class SimArm(_SimDevice, Arm):
                                   f"{TRAJECTORY_START_TOLERANCE_RAD} rad); plan it from the current configuration")
         vel = (np.asarray(trajectory.velocities, dtype=np.float64) if trajectory.velocities is not None
                else (np.gradient(pos, times, axis=0) if len(times) > 1 else np.zeros_like(pos)))
+        acc = np.gradient(vel, times, axis=0) if len(times) > 1 else np.zeros_like(pos)
         period = self.twin.control_period
         n = max(1, int(np.ceil((times[-1] - times[0]) / period - 1e-9)))
         for k in range(1, n + 1):
@@ -113,8 +114,12 @@ class SimArm(_SimDevice, Arm):
                 return False
             t = min(times[0] + k * period, times[-1])
             q = np.array([np.interp(t, times, pos[:, j]) for j in range(6)])
-            qd = np.array([np.interp(t, times, vel[:, j]) for j in range(6)]) if k < n else np.zeros(6)
-            self.twin.set_arm_targets(q, qd)
+            if k < n:
+                qd = np.array([np.interp(t, times, vel[:, j]) for j in range(6)])
+                qdd = np.array([np.interp(t, times, acc[:, j]) for j in range(6)])
+            else:
+                qd, qdd = np.zeros(6), None
+            self.twin.set_arm_targets(q, qd, qdd)
             self.twin.step_control()
             if on_step is not None:
                 on_step(self.twin.time)
@@ -153,7 +158,7 @@ class SimGripper(_SimDevice, Gripper):
 
     def state(self) -> GripperState:
         tw = self.twin
-        w = tw.gripper_width()
+        w = max(0.0, tw.gripper_width())  # end-stop compliance can read a hair below zero
         moving = not (tw.gripper_reference_done() and tw.gripper_speed() < GRIPPER_REST_SPEED_MPS)
         closing_stalled = (not moving) and w > tw.gripper_target + OBJECT_DETECT_MARGIN_M
         return GripperState(width_m=w, object_detected=bool(closing_stalled), moving=bool(moving))

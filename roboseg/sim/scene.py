@@ -50,6 +50,8 @@ GRIPPER_BIT = 8
 # --- gripper geometry (Robotiq 2F-85 class), metres, in the TCP-aligned gripper frame -------------------
 GRIPPER_MAX_OPENING_M = 0.085
 FINGER_TRAVEL_M = GRIPPER_MAX_OPENING_M / 2.0
+# A full close drives the width reference this far below zero (see DigitalTwin._gripper_goal).
+GRIPPER_CLOSE_OVERTRAVEL_M = 0.03
 PAD_THICKNESS_M = 0.006  # along the closing axis (x)
 PAD_WIDTH_M = 0.022  # along y
 PAD_LENGTH_M = 0.036  # along z (approach); the TCP is at the pad centre
@@ -61,7 +63,8 @@ PALM_MASS_KG = 0.8
 FINGER_MASS_KG = 0.06
 FINGER_ARMATURE_KG = 0.3  # reflected drive inertia: keeps the stiff width servo stable at 2 ms steps
 FINGER_DAMPING_N_S_M = 40.0
-GRIPPER_CLOSE_SPEED_TOL = 1e-3
+# Stiff finger end stops: a full close pushes into them with the force limit.
+FINGER_LIMIT_SOLREF = (0.004, 1.0)
 # D435i housing (90 x 25 x 25 mm), drawn behind the optical centre so it never enters its own view.
 CAMERA_BOX_HALF_M = (0.045, 0.0125, 0.0125)
 
@@ -343,6 +346,7 @@ class SceneBuilder:
             f = ET.SubElement(g, "body", name=f"finger_{side}_body", gravcomp="1")
             ET.SubElement(f, "joint", name=joint, type="slide", axis=_fmt([sign, 0, 0]),
                           range=_fmt([0.0, FINGER_TRAVEL_M]), armature=f"{FINGER_ARMATURE_KG}",
+                          solreflimit=_fmt(FINGER_LIMIT_SOLREF),
                           damping=f"{FINGER_DAMPING_N_S_M}")
             # pad: inner face on the closing plane x = 0 at zero opening
             ET.SubElement(f, "geom", name=pad, type="box",
@@ -411,7 +415,7 @@ class SceneBuilder:
                           forcerange=_fmt([-sim.arm_max_torque[i], sim.arm_max_torque[i]]), ctrllimited="false")
         ET.SubElement(act, "position", name=GRIPPER_ACTUATOR, tendon="gripper_width", kp=f"{sim.gripper_kp}",
                       kv=f"{2.0 * math.sqrt(sim.gripper_kp * 2 * FINGER_ARMATURE_KG)}",
-                      ctrlrange=_fmt([0.0, GRIPPER_MAX_OPENING_M]),
+                      ctrlrange=_fmt([-GRIPPER_CLOSE_OVERTRAVEL_M, GRIPPER_MAX_OPENING_M]),
                       forcerange=_fmt([-sim.gripper_force_n, sim.gripper_force_n]))
 
 

@@ -18,7 +18,7 @@ from roboseg.geometry.transforms import Transform
 from roboseg.objects.spec import ObjectSpec
 from roboseg.robot.config import RobotConfig
 from roboseg.sim.config import CameraConfig, SimConfig
-from roboseg.sim.scene import GRIPPER_MAX_OPENING_M, SceneModel, build_scene
+from roboseg.sim.scene import GRIPPER_CLOSE_OVERTRAVEL_M, GRIPPER_MAX_OPENING_M, SceneModel, build_scene
 
 log = logging.getLogger(__name__)
 
@@ -147,14 +147,22 @@ class DigitalTwin:
         kp = np.asarray(self.sim_cfg.arm_kp)
         self.data.ctrl[self.scene.arm_actuators] = q + self.scene.arm_kv / kp * qd
 
-    def set_arm_targets(self, q, qd=None) -> None:
-        """Servo set-points: joint angles ``q`` (6,) rad and optional reference velocities ``qd`` (6,) rad/s."""
+    def set_arm_targets(self, q, qd=None, qdd=None) -> None:
+        """Servo set-points: joint angles ``q`` (6,) rad, optional reference velocities ``qd`` (6,) rad/s and
+        accelerations ``qdd`` (6,) rad/s^2. The acceleration enters as an inertia feed-forward torque M(q) qdd
+        (as a real arm controller's model-based feed-forward), so the servo error does not have to produce it."""
         q = np.asarray(q, dtype=np.float64).reshape(-1)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
             raise ValueError(f"expected 6 finite joint targets (rad), got {q.tolist()}")
         qd = np.zeros(6) if qd is None else np.asarray(qd, dtype=np.float64).reshape(6)
         self._arm_target = q.copy()
         self._apply_arm_ctrl(q, qd)
+        ff = np.zeros(self.model.nv)
+        if qdd is not None:
+            acc = np.zeros(self.model.nv)
+            acc[self.scene.arm_dof_adr] = np.asarray(qdd, dtype=np.float64).reshape(6)
+            self._mj.mj_mulM(self.model, self.data, ff, acc)
+        self.data.qfrc_applied[self.scene.arm_dof_adr] = ff[self.scene.arm_dof_adr]
 
     def set_arm_state(self, q) -> None:
         """Teleport the arm to ``q`` (rad) at rest and hold it there (tests, resets)."""
@@ -192,10 +200,16 @@ class DigitalTwin:
         # start the reference ramp from where the fingers are, so a stalled grip releases at once
         self._gripper_ref = self.gripper_width()
 
+    def _gripper_goal(self) -> float:
+        # A full close drives the reference past zero so that even a thin object is squeezed with the force
+        # limit, as a real gripper's "close" does; the finger joint limits stop the fingers at zero opening.
+        return -GRIPPER_CLOSE_OVERTRAVEL_M if self._gripper_target <= 0.0 else self._gripper_target
+
     def _advance_gripper_ref(self, dt: float) -> None:
-        err = self._gripper_target - self._gripper_ref
+        goal = self._gripper_goal()
+        err = goal - self._gripper_ref
         stepv = self._gripper_speed * dt
-        self._gripper_ref = self._gripper_target if abs(err) <= stepv else self._gripper_ref + math.copysign(stepv, err)
+        self._gripper_ref = goal if abs(err) <= stepv else self._gripper_ref + math.copysign(stepv, err)
         self.data.ctrl[self.scene.gripper_actuator] = self._gripper_ref
 
     def gripper_width(self) -> float:
@@ -212,7 +226,7 @@ class DigitalTwin:
         return self._gripper_target
 
     def gripper_reference_done(self) -> bool:
-        return self._gripper_ref == self._gripper_target
+        return self._gripper_ref == self._gripper_goal()
 
     def gripper_force(self) -> float:
         """Closing force the width servo applies (N, positive = squeezing)."""
