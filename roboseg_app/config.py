@@ -14,6 +14,8 @@ from pydantic import Field, ValidationError
 
 from roboseg.config_base import Section
 from roboseg.errors import ConfigError
+from roboseg.hardware.config import HardwareConfig
+from roboseg.motion.config import MotionConfig
 from roboseg.perception.config import PerceptionConfig
 from roboseg.robot.config import RobotConfig
 from roboseg.scan.config import ScanConfig
@@ -32,6 +34,8 @@ class RoboSegConfig(Section):
     scan: ScanConfig = Field(default_factory=ScanConfig)
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
+    motion: MotionConfig = Field(default_factory=MotionConfig)
+    hardware: HardwareConfig = Field(default_factory=HardwareConfig)
 
 
 def _deep_merge(base: dict, update: dict) -> dict:

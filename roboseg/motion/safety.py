@@ -195,9 +195,14 @@ class InterruptGuard:
         if self.interrupted:
             raise KeyboardInterrupt
         self.interrupted = True
-        self.flag.set("operator interrupt (Ctrl-C)")
+        reason = "operator interrupt (Ctrl-C)"
+        self.flag.set(reason)
         for d in self.devices:
-            d.stop()
+            flag = getattr(d, "stop_flag", None)
+            if isinstance(flag, StopFlag):
+                flag.set(reason)  # the driver's loop sees it at its next cycle
+            else:
+                d.stop()
         log.warning("Ctrl-C: stopping the robot")
 
     def __enter__(self):
