@@ -14,6 +14,7 @@ from pydantic import Field, ValidationError
 
 from roboseg.config_base import Section
 from roboseg.errors import ConfigError
+from roboseg.grasping.config import GraspConfig
 from roboseg.hardware.config import HardwareConfig
 from roboseg.motion.config import MotionConfig
 from roboseg.perception.config import PerceptionConfig
@@ -34,6 +35,7 @@ class RoboSegConfig(Section):
     scan: ScanConfig = Field(default_factory=ScanConfig)
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
+    grasp: GraspConfig = Field(default_factory=GraspConfig)
     motion: MotionConfig = Field(default_factory=MotionConfig)
     hardware: HardwareConfig = Field(default_factory=HardwareConfig)
 
