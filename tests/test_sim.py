@@ -304,3 +304,16 @@ def test_unknown_object_fails_clearly(tmp_path, capsys):
     assert "unknown object 'teapot'" in err and "mug" in err
     assert main(["sim", "snapshot", "--seed", "0", "--out", str(tmp_path)]) == 2
     assert "--object" in capsys.readouterr().err
+
+
+def test_full_close_squeezes_a_thin_plate_with_the_force_limit(robot):
+    plate = ObjectSpec("plate", (PartSpec("plate", (ConvexPiece("box", (0.001, 0.03, 0.02), pos=(0, 0, 0.02)),),
+                                          0.05),))
+    twin = DigitalTwin(SMALL, obj=plate, T_base_obj=at(0.45, 0.10))
+    twin.set_arm_state(robot.ik(Transform.from_rt(R_TOOL_DOWN, [0.45, 0.10, 0.025], "base", "tcp")).q)
+    with make_sim_devices(twin).gripper as gripper:
+        state = gripper.close(force_n=30.0)
+        assert state.object_detected and state.width_m < 0.002
+        assert twin.gripper_force() == pytest.approx(30.0, rel=0.02)
+        assert twin.pad_contacts() == {"left": [0], "right": [0]}
+        assert not gripper.open().object_detected

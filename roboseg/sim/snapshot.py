@@ -94,7 +94,7 @@ def label_overlay(colour: np.ndarray, labels: np.ndarray, part_names: list[str])
             cv2.drawContours(img, contours, -1, part_colour(i), 1)
     h, w = img.shape[:2]
     panel = np.full((LEGEND_ROW_PX * (len(part_names) + 1), w, 3), 255, dtype=np.uint8)
-    cv2.putText(panel, "part labels (ground truth); untinted = background", (6, LEGEND_ROW_PX - 7),
+    cv2.putText(panel, "ground-truth part labels", (6, LEGEND_ROW_PX - 7),
                 cv2.FONT_HERSHEY_SIMPLEX, LEGEND_FONT_SCALE, (0, 0, 0), 1, cv2.LINE_AA)
     for i, name in enumerate(part_names):
         y0 = LEGEND_ROW_PX * (i + 1)

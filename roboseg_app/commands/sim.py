@@ -34,7 +34,9 @@ def resolve_object(args):
         path = Path(args.object_file)
         if not path.exists():
             raise ConfigError(f"--object-file {path}: no such file")
-        return load_object(path=path, **({"name": args.object} if args.object else {}))
+        from roboseg.objects.mesh_loader import load_object_file
+
+        return load_object_file(path, **({"name": args.object} if args.object else {}))
     if not args.object:
         raise ConfigError("give --object NAME (see `roboseg sim objects`) or --object-file PATH")
     return load_object(name=args.object)
