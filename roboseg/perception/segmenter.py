@@ -8,10 +8,13 @@ prompts it was given, exactly as spelled, so the mapper can vote by part name.
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+
+from roboseg.errors import UnknownBackendError
 
 
 @dataclass(frozen=True)
@@ -87,3 +90,29 @@ def check_segment_inputs(image_rgb: np.ndarray, prompts: list[str]) -> np.ndarra
         if not isinstance(p, str) or not p.strip():
             raise ValueError(f"segment() prompts must be non-empty strings, got {p!r}")
     return np.ascontiguousarray(img)
+
+
+# Backend name -> "module:Class". A class is built as Class(cfg.<name>, **kwargs) when the segmenter config has a
+# section of that name, else Class(**kwargs). The simulated segmenter registers itself here (or adds a line).
+SEGMENTER_BACKENDS: dict[str, str] = {"sam3": "roboseg.perception.sam3:Sam3Segmenter"}
+
+
+def register_segmenter_backend(name: str, target: str) -> None:
+    """Make ``make_segmenter`` know backend ``name``, implemented by ``target`` = "package.module:Class"."""
+    if ":" not in target:
+        raise ValueError(f"segmenter backend target must look like 'package.module:Class', got {target!r}")
+    SEGMENTER_BACKENDS[name] = target
+
+
+def make_segmenter(cfg, *, backend: str | None = None, **kwargs) -> Segmenter:
+    """The segmenter named by ``backend`` (default ``cfg.backend``) from a ``SegmenterConfig``.
+
+    Backends import lazily: asking for ``sam3`` without transformers raises MissingDependencyError then.
+    """
+    name = backend or cfg.backend
+    if name not in SEGMENTER_BACKENDS:
+        raise UnknownBackendError(name, SEGMENTER_BACKENDS)
+    module, cls = SEGMENTER_BACKENDS[name].split(":")
+    klass = getattr(importlib.import_module(module), cls)
+    section = getattr(cfg, name, None)
+    return klass(section, **kwargs) if section is not None else klass(**kwargs)
