@@ -21,7 +21,7 @@ from roboseg.interfaces.camera import Camera
 from roboseg.interfaces.gripper import Gripper, GripperState
 from roboseg.sim.config import CameraConfig, PoseErrorConfig
 from roboseg.sim.noise import STREAM_DEPTH, DepthNoiseModel, PoseErrorModel, rng_for
-from roboseg.sim.scene import GRIPPER_MAX_OPENING_M
+from roboseg.sim.scene import GRIPPER_CLOSE_OVERTRAVEL_M, GRIPPER_MAX_OPENING_M
 from roboseg.sim.twin import GRIPPER_REST_SPEED_MPS, DigitalTwin
 
 log = logging.getLogger(__name__)
@@ -147,21 +147,27 @@ class SimGripper(_SimDevice, Gripper):
         tw = self.twin
         tw.set_gripper(width_m, speed_mps=speed_mps, force_n=force_n)
         if wait:
-            budget = abs(tw.gripper_width() - width_m) / speed_mps + GRIPPER_SETTLE_TIMEOUT_S
+            budget = ((abs(tw.gripper_width() - width_m) + GRIPPER_CLOSE_OVERTRAVEL_M) / speed_mps
+                      + GRIPPER_SETTLE_TIMEOUT_S)
             rest = 0
             t_end = tw.time + budget
             while tw.time < t_end and rest < GRIPPER_REST_PERIODS:
                 tw.step_control()
-                at_rest = tw.gripper_reference_done() and tw.gripper_speed() < GRIPPER_REST_SPEED_MPS
-                rest = rest + 1 if at_rest else 0
+                rest = rest + 1 if self._at_rest() else 0
         return self.state()
+
+    def _at_rest(self) -> bool:
+        """Fingers still, and either at the commanded width or stalled at the force limit (object or end stop)."""
+        tw = self.twin
+        return tw.gripper_speed() < GRIPPER_REST_SPEED_MPS and (tw.gripper_reference_done() or tw.gripper_force_limited())
 
     def state(self) -> GripperState:
         tw = self.twin
         w = max(0.0, tw.gripper_width())  # end-stop compliance can read a hair below zero
-        moving = not (tw.gripper_reference_done() and tw.gripper_speed() < GRIPPER_REST_SPEED_MPS)
-        closing_stalled = (not moving) and w > tw.gripper_target + OBJECT_DETECT_MARGIN_M
-        return GripperState(width_m=w, object_detected=bool(closing_stalled), moving=bool(moving))
+        at_rest = self._at_rest()
+        # like the Robotiq's object detection: the fingers stopped short of the commanded width
+        stalled_on_object = at_rest and w > tw.gripper_target + OBJECT_DETECT_MARGIN_M
+        return GripperState(width_m=w, object_detected=bool(stalled_on_object), moving=not at_rest)
 
 
 class SimCamera(_SimDevice, Camera):

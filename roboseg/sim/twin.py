@@ -24,6 +24,8 @@ log = logging.getLogger(__name__)
 
 # A gripper whose fingers move slower than this (m/s) is considered at rest.
 GRIPPER_REST_SPEED_MPS = 2e-3
+# The closing force counts as at its limit above this fraction of it.
+GRIPPER_FORCE_LIMITED_FRACTION = 0.98
 # Velocity (m/s, rad/s) above which the object counts as still moving while settling.
 SETTLED_LINEAR_SPEED_MPS = 2e-3
 SETTLED_ANGULAR_SPEED_RAD_S = 2e-2
@@ -232,6 +234,11 @@ class DigitalTwin:
         """Closing force the width servo applies (N, positive = squeezing)."""
         return float(-self.data.actuator_force[self.scene.gripper_actuator])
 
+    def gripper_force_limited(self) -> bool:
+        """True while the fingers squeeze with the commanded force limit (stalled on an object or the end stop)."""
+        limit = float(self.model.actuator_forcerange[self.scene.gripper_actuator][1])
+        return self.gripper_force() >= GRIPPER_FORCE_LIMITED_FRACTION * limit
+
     def pad_contacts(self) -> dict[str, list[int]]:
         """Object part indices each finger (pad or finger link) touches now: ``{"left": [...], "right": [...]}``."""
         out = {"left": set(), "right": set()}
@@ -252,6 +259,8 @@ class DigitalTwin:
         """Teleport the object (at rest) to ``T_base_obj``."""
         if self.object_spec is None:
             raise SimulationError("this twin has no object")
+        if T_base_obj.parent not in ("base", "?"):
+            raise ValueError(f"object poses are T_base_obj, got {T_base_obj.name}")
         adr, dof = self.scene.object_qpos_adr, self.scene.object_dof_adr
         self.data.qpos[adr:adr + 3] = T_base_obj.translation
         self.data.qpos[adr + 3:adr + 7] = T_base_obj.quat_wxyz()
