@@ -236,7 +236,6 @@ class CollisionChecker:
             kind = self._pairs_static.get(key, "scene")
             margin = self.cfg.self_margin_m if kind == "self" else self.cfg.environment_margin_m
             self.gdata.collisionRequests[k].security_margin = margin
-            self.gdata.distanceRequests[k].enable_nearest_points = False
 
     def _disable_home_contacts(self) -> None:
         home = self.robot.home_q

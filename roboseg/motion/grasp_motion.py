@@ -45,6 +45,8 @@ PATH_END_TOLERANCE_M = 1e-6
 # Cartesian timing is re-planned this much slower when the sampled joint motion overshoots a joint limit.
 CARTESIAN_SLOWDOWN = 0.7
 CARTESIAN_TIMING_ATTEMPTS = 4
+# TCP speed of joint-space moves is estimated from FK samples this far apart (s).
+TCP_SPEED_SAMPLE_PERIOD_S = 0.04
 
 
 class GraspMotionConfig(Section):
@@ -60,6 +62,9 @@ class GraspMotionConfig(Section):
     joint_limit_margin_rad: float = Field(0.02, ge=0, description="required distance to the joint limits [rad]")
     approach_speed_mps: float = Field(0.05, gt=0, description="TCP speed on the approach and retreat [m/s]")
     lift_speed_mps: float = Field(0.05, gt=0, description="TCP speed on the lift and place-back [m/s]")
+    max_tcp_speed_mps: float = Field(0.25, gt=0, description="TCP speed cap of joint-space moves (they are "
+                                                             "slowed down to respect it; keep it within "
+                                                             "motion.safety.max_tcp_speed_mps) [m/s]")
     cartesian_acceleration_mps2: float = Field(0.25, gt=0, description="TCP acceleration on straight lines [m/s^2]")
     cartesian_jerk_mps3: float = Field(2.5, gt=0, description="TCP jerk on straight lines [m/s^3]")
     transit_raise_m: float = Field(0.15, ge=0, description="height above the pre-grasp of the detour waypoint "
@@ -352,12 +357,32 @@ class GraspMotionPlanner:
             v_max, a_max, j_max = v_max * CARTESIAN_SLOWDOWN, a_max * CARTESIAN_SLOWDOWN, j_max * CARTESIAN_SLOWDOWN
         raise MotionPlanningError(stage, "trajectory", "joint limits exceeded even at reduced Cartesian speed")
 
+    def _peak_tcp_speed(self, traj: JointTrajectory) -> float:
+        """Largest TCP speed (m/s) of a joint-space trajectory, from FK every few samples."""
+        step = max(1, int(round(TCP_SPEED_SAMPLE_PERIOD_S / self.cfg.dt_s)))
+        idx = np.unique(np.r_[np.arange(0, len(traj.times), step), len(traj.times) - 1])
+        if len(idx) < 2:
+            return 0.0
+        p = np.array([self.model.fk(traj.positions[i], "tcp").translation for i in idx])
+        return float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(traj.times[idx])))
+
     def _joint_segment(self, stage: str, q0: np.ndarray, q1: np.ndarray, opening: float,
                        allow_object: bool) -> JointTrajectory:
-        try:
-            traj = plan_trajectory([q0, q1], self.robot_cfg, dt=self.cfg.dt_s, limits=self.limits)
-        except TrajectoryError as exc:
-            raise MotionPlanningError(stage, "trajectory", str(exc)) from None
+        limits = self.limits
+        for _attempt in range(CARTESIAN_TIMING_ATTEMPTS):
+            try:
+                traj = plan_trajectory([q0, q1], self.robot_cfg, dt=self.cfg.dt_s, limits=limits)
+            except TrajectoryError as exc:
+                raise MotionPlanningError(stage, "trajectory", str(exc)) from None
+            speed = self._peak_tcp_speed(traj)
+            if speed <= self.cfg.max_tcp_speed_mps:
+                break
+            # slow the whole profile down: velocity by s, acceleration by s^2, jerk by s^3 keeps its shape
+            s = CARTESIAN_SLOWDOWN * self.cfg.max_tcp_speed_mps / speed
+            limits = JointLimits(limits.velocity * s, limits.acceleration * s ** 2, limits.jerk * s ** 3)
+        else:
+            raise MotionPlanningError(stage, "trajectory", f"TCP speed {speed:.2f} m/s stays above "
+                                                           f"{self.cfg.max_tcp_speed_mps} m/s")
         margin = self.cfg.joint_limit_margin_rad
         last = None
         for k, q in enumerate(traj.positions):
