@@ -8,6 +8,7 @@ times (``SimCamera.read``: render + depth noise + kinematic pose) and the OpenGL
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -68,13 +69,15 @@ def bench_scale(scale: float, shadows: bool) -> dict:
 
 
 def main() -> dict:
-    results = {"frames_per_measurement": N_FRAMES, "runs": []}
+    # other processes on a small machine slow CPU (llvmpipe) rendering a lot: record how busy it was
+    results = {"frames_per_measurement": N_FRAMES, "load_average_1min_before": os.getloadavg()[0], "runs": []}
     for name, scale in SCALES.items():
         for shadows in (True, False):
             run = bench_scale(scale, shadows)
             results["runs"].append(run)
             print(f"[render] {name} shadows={shadows}: frame {run['render_all']['median_ms']:.1f} ms, "
                   f"SimCamera.read {run['sim_camera_read']['median_ms']:.1f} ms ({run['gl'].get('renderer')})")
+    results["load_average_1min_after"] = os.getloadavg()[0]
     write_results("render", results)
     return results
 
