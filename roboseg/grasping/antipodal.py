@@ -4,7 +4,8 @@ Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
 1. Drop table points (z below ``table_z + table_band``), thin the cloud to ``voxel_m`` (Open3D) and estimate
    normals (Open3D, hybrid radius search) unless the caller supplies them. Normals need no consistent sign.
 2. Contact seeds: one random point per ``seed_spacing_m`` cell, so small parts (handles) get seeds as well as
-   large ones; at most ``max_seeds`` (seeded generator: the result is deterministic for a seed).
+   large ones; at most ``max_seeds``, topped up with random points on small objects (seeded generator: the result
+   is deterministic for a seed).
 3. Contact pairs: march from each seed along +n and -n; the first surface met (KD-tree nearest point within a
    voxel of the ray) is the opposite contact q if both normals lie in the friction cone about the axis p->q and
    the gripper can open that wide. Thin parts (blades, rims) also get a candidate across their local centroid.
@@ -46,6 +47,8 @@ MIN_CLOUD_POINTS = 10
 # voxel-thinned surface, whose points are at most a voxel diagonal apart).
 RAY_STEP_VOXELS = 0.5
 RAY_HIT_RADIUS_VOXELS = 0.8
+# A sheet point is on the sheet's edge when its neighbours' centroid is this fraction of the radius off it.
+EDGE_OFFSET_FRACTION = 0.25
 # Candidates narrower than this are widened to it (a sheet has no measurable thickness) [m].
 MIN_CONTACT_WIDTH_M = 0.002
 # Opening beyond the contacts that must remain on each side, past the contact tolerance [m].
@@ -188,14 +191,20 @@ class AntipodalProposer(GraspProposer):
         t1 = time.perf_counter()
         seeds = self._seeds(P, rng)
         C1, Y1, W1 = self._pairs(P, N, tree, seeds)
-        C2, Y2, W2 = self._thin(P, N, tree, seeds)
-        C = np.concatenate([C1, C2])
-        Y = np.concatenate([Y1, Y2])
-        Wp = np.concatenate([W1, W2])
-        kind = np.array(["pair"] * len(C1) + ["thin"] * len(C2))
+        (C2, Y2, W2), (C3, Y3, W3, E3) = self._thin(P, N, tree, seeds)
+        C = np.concatenate([C1, C2, C3])
+        Y = np.concatenate([Y1, Y2, Y3])
+        level = np.abs(Y[:, 2]) < np.sin(a.level_snap_rad)
+        Y[level, 2] = 0.0
+        Y = _normalise(Y)
+        Wp = np.concatenate([W1, W2, W3])
+        kind = np.array(["pair"] * len(C1) + ["thin"] * len(C2) + ["edge"] * len(C3))
+        # antipodality decided per axis (edges), NaN = from the contact points' normals
+        axis_cos = np.concatenate([np.full(len(C1) + len(C2), np.nan), E3])
         t2 = time.perf_counter()
-        self.last_counts = {"points": len(P), "seeds": len(seeds), "pairs": len(C1), "thin": len(C2)}
-        grasps = self._evaluate(P, N, tree, grid, C, Y, Wp, kind)
+        self.last_counts = {"points": len(P), "seeds": len(seeds), "pairs": len(C1), "thin": len(C2),
+                            "edge": len(C3)}
+        grasps = self._evaluate(P, N, tree, grid, C, Y, Wp, kind, axis_cos)
         t3 = time.perf_counter()
         self.last_timing = {"prepare_s": t1 - t0, "contacts_s": t2 - t1, "evaluate_s": t3 - t2,
                             "total_s": t3 - t0}
@@ -229,7 +238,12 @@ class AntipodalProposer(GraspProposer):
         first[1:] = inv[order][1:] != inv[order][:-1]
         seeds = np.sort(order[first])
         if len(seeds) > a.max_seeds:
-            seeds = np.sort(rng.choice(seeds, a.max_seeds, replace=False))
+            return np.sort(rng.choice(seeds, a.max_seeds, replace=False))
+        # small objects: top up with further random points, so they get as many tries as large ones
+        rest = np.setdiff1d(np.arange(len(P)), seeds)
+        extra = min(len(rest), a.max_seeds - len(seeds))
+        if extra > 0:
+            seeds = np.sort(np.concatenate([seeds, rng.choice(rest, extra, replace=False)]))
         return seeds
 
     def _max_contact_width(self) -> float:
@@ -266,24 +280,73 @@ class AntipodalProposer(GraspProposer):
         return centres, dh[s_i, d_i], length[s_i, d_i]
 
     def _thin(self, P, N, tree, seeds):
-        """Candidates across thin structures: the local extent along the normal is below ``thin_max_width_m``.
+        """Candidates on thin structures (local extent along the normal below ``thin_max_width_m``).
 
-        Flat faces of solids qualify too; the free-space test rejects them (one finger would be inside)."""
+        * across the sheet, through its local centroid ("thin"; flat faces of solids qualify too, and the free-space
+          test rejects them, since one finger would be inside);
+        * across the sheet's width, edge to edge ("edge"; a blade lying flat): at a sheet boundary the neighbours'
+          centroid is off the seed in the tangent plane, the edge normal points away from it, and the opposite edge
+          is where the sheet ends when marching across it. Point normals of a sheet say nothing about its edges,
+          so these axes carry their own antipodality (edge normals at both ends vs. the axis).
+
+        Returns (centres, axes, widths) of the thin ones and (centres, axes, widths, edge_cos) of the edge ones.
+        """
         a = self.cfg.antipodal
         p, n = P[seeds], N[seeds]
-        k, idx = _ball_pairs(tree, p, np.full(len(seeds), a.normal_radius_m))
-        proj = np.sum((P[idx] - p[k]) * n[k], axis=1)
-        lo = np.full(len(seeds), np.inf)
-        hi = np.full(len(seeds), -np.inf)
+        S = len(seeds)
+        k, idx = _ball_pairs(tree, p, np.full(S, a.normal_radius_m))
+        rel = P[idx] - p[k]
+        proj = np.sum(rel * n[k], axis=1)
+        lo = np.full(S, np.inf)
+        hi = np.full(S, -np.inf)
         np.minimum.at(lo, k, proj)
         np.maximum.at(hi, k, proj)
         thickness = hi - lo
-        sel = np.nonzero(thickness <= a.thin_max_width_m)[0]
-        centres = p[sel] + n[sel] * (0.5 * (hi[sel] + lo[sel]))[:, None]
-        return centres, n[sel], np.maximum(thickness[sel], MIN_CONTACT_WIDTH_M)
+        sheet = thickness <= a.thin_max_width_m
+        sel = np.nonzero(sheet)[0]
+        thin = (p[sel] + n[sel] * (0.5 * (hi[sel] + lo[sel]))[:, None], n[sel].copy(),
+                np.maximum(thickness[sel], MIN_CONTACT_WIDTH_M))
+
+        # edges: in-plane offset of the neighbours' centroid
+        count = np.bincount(k, minlength=S).astype(np.float64)
+        tangent = rel - proj[:, None] * n[k]
+        off = np.stack([np.bincount(k, weights=tangent[:, d], minlength=S) for d in range(3)], axis=1)
+        off /= np.maximum(count, 1)[:, None]
+        off_len = np.linalg.norm(off, axis=1)
+        edge = sheet & (off_len > EDGE_OFFSET_FRACTION * a.normal_radius_m)
+        e_idx = np.nonzero(edge)[0]
+        empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        if len(e_idx) == 0:
+            return thin, empty
+        e_out = -off[e_idx] / off_len[e_idx, None]  # outward edge normal at the seed
+        w_max = self._max_contact_width()
+        step = a.voxel_m * RAY_STEP_VOXELS
+        ts = np.arange(step, w_max + step, step)
+        samples = p[e_idx, None, :] - e_out[:, None, :] * ts[None, :, None]
+        dist, j = tree.query(samples.reshape(-1, 3), k=1, distance_upper_bound=a.voxel_m * RAY_HIT_RADIUS_VOXELS)
+        hit = np.isfinite(dist).reshape(len(e_idx), len(ts))
+        first_miss = np.where((~hit).any(axis=1), (~hit).argmax(axis=1), len(ts))
+        ok = (first_miss >= 2) & (first_miss < len(ts))  # the sheet ends within the gripper's reach
+        ok &= ts[np.maximum(first_miss - 1, 0)] >= a.min_width_m
+        if not ok.any():
+            return thin, empty
+        e_idx, e_out, first_miss = e_idx[ok], e_out[ok], first_miss[ok]
+        j = j.reshape(-1, len(ts))[ok]
+        q = P[j[np.arange(len(e_idx)), first_miss - 1]]
+        # edge normal at the far end, from its own neighbourhood, flattened into the seed's sheet plane
+        kq, iq = _ball_pairs(tree, q, np.full(len(q), a.normal_radius_m))
+        nq = n[e_idx]
+        relq = P[iq] - q[kq]
+        tq = relq - np.sum(relq * nq[kq], axis=1)[:, None] * nq[kq]
+        cq = np.stack([np.bincount(kq, weights=tq[:, d], minlength=len(q)) for d in range(3)], axis=1)
+        e_far = _normalise(-cq)
+        axis = _normalise(q - p[e_idx])  # from the seed's edge across the sheet to the far edge
+        edge_cos = np.minimum(np.abs(np.sum(e_out * axis, axis=1)), np.abs(np.sum(e_far * axis, axis=1)))
+        width = np.linalg.norm(q - p[e_idx], axis=1)
+        return thin, (0.5 * (p[e_idx] + q), axis, width, edge_cos)
 
     # --- 4.-7. frames, checks, score, NMS --------------------------------------------------------
-    def _evaluate(self, P, N, tree, grid: "_Grid", C, Y, Wp, kind) -> list[Grasp]:
+    def _evaluate(self, P, N, tree, grid: "_Grid", C, Y, Wp, kind, axis_cos) -> list[Grasp]:
         a, g = self.cfg.antipodal, self.cfg.gripper
         tol = a.contact_tolerance_m
         clearance = np.minimum(a.finger_clearance_m, (g.max_opening_m - Wp) / 2.0)
@@ -292,7 +355,9 @@ class AntipodalProposer(GraspProposer):
         offs = (w_open / 2.0 + g.finger_thickness_m / 2.0)[:, None]
         free = grid.escape_free(np.concatenate([C + Y * offs, C - Y * offs]))
         ok_axis = (free[: len(C)] & free[len(C):]) & (clearance >= tol + MIN_FINGER_GAP_M)
-        C, Y, Wp, w_open, kind = C[ok_axis], Y[ok_axis], Wp[ok_axis], w_open[ok_axis], kind[ok_axis]
+        ok_axis &= ~(axis_cos < np.cos(a.friction_cone_rad))  # edge axes whose edges are not antipodal
+        C, Y, Wp, w_open, kind, axis_cos = (C[ok_axis], Y[ok_axis], Wp[ok_axis], w_open[ok_axis], kind[ok_axis],
+                                            axis_cos[ok_axis])
         K = len(C)
         self.last_counts["axes_free"] = K
         if K == 0:
@@ -368,11 +433,21 @@ class AntipodalProposer(GraspProposer):
         table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
 
         # --- validity and score: both fingers need aligned contacts (s_plus / s_minus count them)
+        # edge axes: the sheet's points at both edges are the contacts (their normals are the sheet's)
+        by_axis = np.isfinite(axis_cos)[None, None, :]
+        s_plus = np.where(by_axis, n_plus, s_plus)
+        s_minus = np.where(by_axis, n_minus, s_minus)
         valid = (~collide & table_ok & (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points))
-        self.last_counts.update(frames=int(valid.size), collision_free=int((~collide & table_ok).sum()),
+        self.last_counts.update(frames=int(valid.size), cloud_clear=int((~collide).sum()),
+                                table_clear=int(table_ok.sum()),
+                                contacts=int(((s_plus >= a.min_contact_points)
+                                              & (s_minus >= a.min_contact_points)).sum()),
                                 valid=int(valid.sum()))
         # antipodality: the share of band points whose normals lie in the cone, the worse finger counts
         s_antip = np.minimum(s_plus / np.maximum(n_plus, 1), s_minus / np.maximum(n_minus, 1))
+        edge_antip = np.clip(1.0 - np.arccos(np.clip(np.nan_to_num(axis_cos, nan=1.0), -1, 1))
+                             / a.friction_cone_rad, 0.0, 1.0)
+        s_antip = np.where(by_axis, edge_antip[None, None, :], s_antip)
         area = 2.0 * depths[None, :, None] * g.finger_height_m
         n_ref = np.maximum(a.min_contact_points, SUPPORT_REFERENCE_FRACTION * area / a.voxel_m ** 2)
         s_support = np.clip(np.minimum(s_plus, s_minus) / n_ref, 0.0, 1.0)

@@ -54,8 +54,11 @@ class AntipodalConfig(Section):
     thin_max_width_m: float = Field(0.012, gt=0.0,
                                     description="parts thinner than this are also grasped across their local "
                                                 "centroid (blades, rims) [m]")
+    level_snap_rad: float = Field(math.radians(10.0), ge=0.0,
+                                  description="contact axes within this angle of horizontal are made horizontal "
+                                              "(flat-lying objects: keeps the lower finger off the table) [rad]")
     approach_directions: int = Field(8, ge=1, description="approach directions tried around each contact axis [-]")
-    insertion_depths_m: tuple[float, ...] = Field((0.005, 0.011, 0.018),
+    insertion_depths_m: tuple[float, ...] = Field((0.004, 0.010, 0.018),
                                                   description="how far the fingertips reach past the contact line "
                                                               "(half the closing-region depth) [m]")
     contact_tolerance_m: float = Field(0.003, ge=0.0,
@@ -63,9 +66,9 @@ class AntipodalConfig(Section):
                                                    "grasped surface (noise) [m]")
     finger_clearance_m: float = Field(0.010, ge=0.0,
                                       description="extra opening on each side before closing [m]")
-    table_clearance_m: float = Field(0.003, ge=0.0, description="min gap between gripper boxes and the table [m]")
+    table_clearance_m: float = Field(0.002, ge=0.0, description="min gap between gripper boxes and the table [m]")
     table_band_m: float = Field(0.004, ge=0.0, description="points below table + this are treated as table [m]")
-    nms_distance_m: float = Field(0.012, gt=0.0, description="pose NMS: translation radius [m]")
+    nms_distance_m: float = Field(0.010, gt=0.0, description="pose NMS: translation radius [m]")
     nms_angle_rad: float = Field(math.radians(30.0), gt=0.0, description="pose NMS: rotation radius [rad]")
     top_n: int = Field(200, ge=1, description="candidates returned, best first [-]")
     min_contact_points: int = Field(2, ge=1, description="min points near each finger for a candidate [-]")
