@@ -19,7 +19,7 @@ from roboseg.errors import (
 from roboseg.objects import get_object, list_objects
 from roboseg.perception.config import DiscoveryConfig, SimDiscoveryConfig
 from roboseg.perception.discovery import Discovery, FixedDiscoverer, PartDiscoverer, make_discoverer
-from roboseg.perception.discovery_fallback import DiscoveryCache, discover_with_fallback
+from roboseg.perception.discovery_fallback import DiscoveryCache, discover_parts, discover_with_fallback
 from roboseg.perception.discovery_parse import make_self_contained, parse_answer
 from roboseg.perception.discovery_sim import SimDiscoverer
 from roboseg.perception.image_io import load_image_rgb
@@ -226,3 +226,17 @@ def test_load_image(tmp_path):
     (tmp_path / "empty.png").write_bytes(b"")
     with pytest.raises(ImageLoadError, match="empty"):
         load_image_rgb(tmp_path / "empty.png")
+
+
+def test_discover_parts_from_config(tmp_path):
+    cfg = DiscoveryConfig(cache_file=str(tmp_path / "c.json"))
+    spec = get_object("kettle")
+    result = discover_parts(cfg, IMG, object_spec=spec)
+    assert result.parts == ["kettle body", "kettle handle", "kettle spout"] and result.simulated
+    assert DiscoveryCache(tmp_path / "c.json").get("kettle")["parts"] == result.parts
+    # openai endpoint down -> the configured fallback list, said in the result
+    cfg = DiscoveryConfig(backend="openai", cache_file=None, fallback_parts=["handle"], attempts=1)
+    cfg.openai.base_url = "http://127.0.0.1:9/v1"  # discard port: nothing listens
+    cfg.openai.max_retries = 0
+    result = discover_parts(cfg, IMG, hint="kettle")
+    assert result.fallback_used and result.parts == ["kettle handle"] and "endpoint down" in result.reason

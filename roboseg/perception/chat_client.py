@@ -33,8 +33,9 @@ _BODY_EXCERPT_CHARS = 300
 
 
 def _is_connection_refused(exc: BaseException) -> bool:
+    """Nothing listens there: refused, host unreachable, or a host name that does not resolve."""
     reason = getattr(exc, "reason", exc)
-    if isinstance(reason, ConnectionRefusedError):
+    if isinstance(reason, (ConnectionRefusedError, socket.gaierror)):
         return True
     return isinstance(reason, OSError) and reason.errno in (errno.ECONNREFUSED, errno.EHOSTUNREACH,
                                                             errno.ENETUNREACH)

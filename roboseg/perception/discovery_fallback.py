@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from roboseg.errors import DiscoveryError, EndpointAuthError, RoboSegError
+from roboseg.perception.config import DiscoveryConfig
 from roboseg.perception.discovery import Discovery, PartDiscoverer
 from roboseg.perception.discovery_parse import parse_answer
 
@@ -114,3 +115,19 @@ def discover_with_fallback(discoverer: PartDiscoverer, image_rgb: np.ndarray, *,
             return result
     raise DiscoveryError(f"{why}; no fallback: set perception.discovery.fallback_parts, or pass the object name "
                          "as a hint so a cached answer can be used")
+
+
+def discover_parts(cfg: DiscoveryConfig, image_rgb: np.ndarray | None, *, hint: str | None = None, seed: int = 0,
+                   object_spec=None, backend: str | None = None) -> Discovery:
+    """Discovery as a run does it: the configured backend, its retries, fallbacks and cache, all from ``cfg``.
+
+    object_spec: the ObjectSpec (or library name) in view, needed by the ``sim`` backend; also the default hint.
+    """
+    from roboseg.perception.discovery import make_discoverer
+
+    if hint is None and object_spec is not None:
+        hint = object_spec if isinstance(object_spec, str) else object_spec.name.replace("_", " ")
+    discoverer = make_discoverer(cfg, backend=backend, seed=seed, object_spec=object_spec)
+    return discover_with_fallback(discoverer, image_rgb, hint=hint, attempts=cfg.attempts,
+                                  fallback_parts=cfg.fallback_parts, fallback_object=cfg.fallback_object,
+                                  cache_file=cfg.cache_file, max_parts=cfg.max_parts)
