@@ -351,53 +351,59 @@ class CollisionChecker:
         return not self.check(q, opening_m, **kw).colliding
 
     def _tool_layout(self, opening: float):
-        """Axis-aligned tool boxes in the TCP frame (names, centres (4, 3), half-extents (4, 3)) and a radius around
-        the TCP holding every tool box, cached per opening."""
+        """Tool boxes at ``opening``, cached: names, centres in the TCP frame (5, 3), rotations TCP <- box
+        (5, 3, 3), half-extents (5, 3) and bounding-sphere radii (5,)."""
         key = round(opening, 6)
         cached = self._layout_cache.get(key)
         if cached is None:
             boxes = {PALM: self._tool_boxes[PALM], **_box_offsets(self.gripper, opening)}
-            names = list(boxes)
-            centres = np.array([boxes[n][0] for n in names])
-            halves = np.array([boxes[n][1] for n in names])
-            reach = float(np.max(np.linalg.norm(np.abs(centres) + halves, axis=1)))
-            _R, c_cam = self._cam_in_tcp
-            reach = max(reach, float(np.linalg.norm(c_cam)) + float(np.linalg.norm(self._cam_half)))
-            cached = self._layout_cache[key] = (names, centres, halves, reach)
+            names = list(boxes) + [CAMERA]
+            R_cam, c_cam = self._cam_in_tcp
+            centres = np.array([boxes[n][0] for n in boxes] + [c_cam])
+            rots = np.array([np.eye(3)] * len(boxes) + [R_cam])
+            halves = np.array([boxes[n][1] for n in boxes] + [self._cam_half])
+            cached = self._layout_cache[key] = (names, centres, rots, halves, np.linalg.norm(halves, axis=1))
         return cached
 
     def _tool_vs_points(self, opening: float, allow_between: bool, with_distance: bool) -> tuple[list[str], float]:
-        """Exact point-in-box tests of the tool boxes against nearby scene points (after computeCollisions)."""
+        """Exact point-in-box tests of the tool boxes against nearby scene points (after computeCollisions).
+
+        One KD-tree ball query per box (its bounding sphere + margin) keeps the work proportional to the points
+        that can matter, even when the whole object lies near the gripper.
+        """
         pin = self._pin
         pin.updateFramePlacement(self.model, self.data, self._tcp_fid)
         M = self.data.oMf[self._tcp_fid]
+        R, t = M.rotation, M.translation
         margin = self.cfg.environment_margin_m
-        names, centres, halves, reach = self._tool_layout(opening)
-        search = reach + margin + (DISTANCE_SEARCH_M if with_distance else 0.0)
-        idx = np.asarray(self._scene_tree.query_ball_point(M.translation, search, return_sorted=False), dtype=np.int64)
-        if not len(idx):
-            return [], search
-        p = (self._scene_points_root[idx] - M.translation) @ M.rotation  # into the TCP frame
+        names, centres, rots, halves, radii = self._tool_layout(opening)
+        reach = radii + margin + (DISTANCE_SEARCH_M if with_distance else 0.0)
+        found = self._scene_tree.query_ball_point(centres @ R.T + t, reach, return_sorted=False)
         if allow_between:
             lo, hi = self.closing_region(opening)
             # the grasped object touches the pads (and, with depth noise, seems to enter them a little): allow a
             # contact band at the pad faces; deeper penetration is a collision
             band = np.array([self.cfg.grasp_contact_tolerance_m, margin, 0.0])
-            p = p[~np.all((p >= lo - band) & (p <= hi + band), axis=1)]
-            if not len(p):
-                return [], search
-        R_cam, c_cam = self._cam_in_tcp
-        p_cam = (p - c_cam) @ R_cam
-        if not with_distance:  # inflated boxes: conservative at the corners, cheap
-            hit = np.any(np.all(np.abs(p[:, None, :] - centres[None]) < halves[None] + margin, axis=2), axis=0)
-            hits = [n for n, h in zip(names, hit) if h]
-            if np.any(np.all(np.abs(p_cam) < self._cam_half + margin, axis=1)):
-                hits.append(CAMERA)
-            return hits, np.inf
-        d = np.stack([_point_box_distance(p - c, h) for c, h in zip(centres, halves)], axis=1).min(axis=0)
-        d_cam = float(_point_box_distance(p_cam, self._cam_half).min())
-        hits = [n for n, dn in zip(names, d) if dn < margin] + ([CAMERA] if d_cam < margin else [])
-        return hits, float(min(d.min(), d_cam))
+            lo, hi = lo - band, hi + band
+        hits, clear = [], np.inf
+        for name, idx, c, Rb, h, r in zip(names, found, centres, rots, halves, reach):
+            if not idx:
+                clear = min(clear, float(r))
+                continue
+            p = (self._scene_points_root[np.asarray(idx)] - t) @ R  # into the TCP frame
+            if allow_between:
+                p = p[~np.all((p >= lo) & (p <= hi), axis=1)]
+                if not len(p):
+                    continue
+            local = (p - c) @ Rb
+            if with_distance:
+                d = float(_point_box_distance(local, h).min())
+                clear = min(clear, d)
+                if d < margin:
+                    hits.append(name)
+            elif np.any(np.all(np.abs(local) < h + margin, axis=1)):  # inflated box: conservative at corners
+                hits.append(name)
+        return hits, clear
 
 
 def _point_box_distance(p: np.ndarray, half: np.ndarray) -> np.ndarray:
