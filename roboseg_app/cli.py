@@ -22,7 +22,7 @@ log = logging.getLogger("roboseg")
 
 def _add_global_options(parser: argparse.ArgumentParser, default) -> None:
     parser.add_argument("-v", "--verbose", action="count", default=0 if default is None else default,
-                        help="more logging (-v info, -vv debug)")
+                        help="debug logging")
     parser.add_argument("--config", action="append", default=[] if default is None else default, metavar="YAML",
                         help="config file(s) merged over the defaults, in order")
     parser.add_argument("--set", action="append", default=[] if default is None else default, metavar="KEY=VALUE",
@@ -39,10 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def setup_logging(verbosity: int) -> None:
-    level = logging.WARNING if verbosity <= 0 else logging.INFO if verbosity == 1 else logging.DEBUG
-    if verbosity == 0:
-        level = logging.INFO
+    level = logging.DEBUG if verbosity >= 1 else logging.INFO
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    # third-party chatter that says nothing about the run
+    for noisy in ("OpenGL", "OpenGL.acceleratesupport", "matplotlib", "PIL", "urllib3", "filelock"):
+        logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
 
 
 def _split_global_options(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
