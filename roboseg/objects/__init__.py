@@ -16,21 +16,24 @@ from roboseg.objects.placement import random_placement
 from roboseg.objects.spec import ConvexPiece, ObjectSpec, PartSpec
 
 
-def load_object(name: str | None = None, path: str | Path | None = None, **mesh_options) -> ObjectSpec:
+def load_object(name: str | None = None, path: str | Path | None = None, *, object_name: str | None = None,
+                **mesh_options) -> ObjectSpec:
     """A library object by ``name``, or an object loaded from the mesh file at ``path`` — exactly one of them.
 
-    ``mesh_options`` are passed to :func:`roboseg.objects.mesh_loader.load_object_file` (only with ``path``).
+    With ``path``, ``object_name`` names the object (default: the file stem) and ``mesh_options`` are passed to
+    :func:`roboseg.objects.mesh_loader.load_object_file` (scale, mass_kg, friction, CoACD settings ...).
     """
     if (name is None) == (path is None):
         raise ValueError("load_object needs exactly one of name= (a library object, see `roboseg sim objects`) "
                          f"or path= (a GLB/GLTF/OBJ file); got name={name!r}, path={path!r}")
     if name is not None:
-        if mesh_options:
-            raise ValueError(f"mesh options {sorted(mesh_options)} only apply to path=, not to library objects")
+        if mesh_options or object_name is not None:
+            extra = sorted(mesh_options) + (["object_name"] if object_name is not None else [])
+            raise ValueError(f"options {extra} only apply to path=, not to the library object {name!r}")
         return get_object(name)
     from roboseg.objects.mesh_loader import load_object_file  # coacd is only needed for files
 
-    return load_object_file(path, **mesh_options)
+    return load_object_file(path, name=object_name, **mesh_options)
 
 
 __all__ = ["ConvexPiece", "ObjectSpec", "PartSpec", "SurfaceSample", "get_object", "list_objects", "load_object",

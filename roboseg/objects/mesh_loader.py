@@ -14,10 +14,10 @@ from __future__ import annotations
 import logging
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import trimesh
@@ -38,6 +38,8 @@ DEFAULT_FRICTION = 0.6
 # CoACD defaults: concavity threshold (smaller = more, tighter pieces) and a cap on pieces per part.
 DEFAULT_COACD_THRESHOLD = 0.05
 DEFAULT_MAX_PIECES_PER_PART = 8
+# More pieces than this in one object slow the simulator noticeably (a warning, not an error).
+MANY_PIECES = 40
 # A part whose volume is within this fraction of its convex hull's is already convex: no decomposition.
 CONVEX_VOLUME_RATIO = 0.99
 # Parts whose thinnest oriented extent exceeds the gripper stroke (m) are marked not graspable.
@@ -152,11 +154,16 @@ def _material_name(mesh: trimesh.Trimesh) -> str | None:
 
 
 def _decompose(mesh: trimesh.Trimesh, *, threshold: float, max_pieces: int, resolution: int, seed: int,
-               label: str) -> list[np.ndarray]:
+               label: str, options: Mapping[str, Any]) -> list[np.ndarray]:
     """Convex pieces (vertex arrays, object frame) that cover ``mesh``."""
     hull = mesh.convex_hull
     if mesh.is_watertight and mesh.volume > 0 and mesh.volume >= CONVEX_VOLUME_RATIO * hull.volume:
+        log.debug("part %s is convex: kept as its hull", label)
         return [np.asarray(hull.vertices)]
+    if not mesh.is_watertight:
+        # CoACD first remeshes open surfaces into thin closed shells, which take many cuts (minutes for a tray).
+        log.warning("part %s is not a closed surface; CoACD will remesh it and may take minutes (raise "
+                    "coacd_threshold or pass coacd_options={'preprocess_resolution': 20} to speed it up)", label)
     try:
         import coacd
     except ImportError as exc:  # a core dependency, but say so clearly if the wheel is missing
@@ -164,9 +171,15 @@ def _decompose(mesh: trimesh.Trimesh, *, threshold: float, max_pieces: int, reso
 
         raise MissingDependencyError("coacd", backend="mesh loader", install="pip install coacd") from exc
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64),
-                                       np.asarray(mesh.faces, dtype=np.int32)),
-                            threshold=threshold, max_convex_hull=max_pieces, resolution=resolution, seed=seed)
+    t0 = time.perf_counter()
+    settings = dict(threshold=threshold, max_convex_hull=max_pieces, resolution=resolution, seed=seed)
+    settings.update(options)
+    try:
+        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64),
+                                           np.asarray(mesh.faces, dtype=np.int32)), **settings)
+    except TypeError as exc:  # an unknown key in coacd_options
+        raise ValueError(f"bad CoACD option in {dict(options)}: {exc}") from exc
+    log.debug("CoACD split %s into %d pieces in %.2f s", label, len(parts), time.perf_counter() - t0)
     pieces = [np.asarray(v, dtype=np.float64) for v, _ in parts if len(v) >= MIN_HULL_VERTICES]
     if not pieces:
         log.warning("CoACD returned no pieces for %s; using its convex hull", label)
@@ -202,7 +215,8 @@ def load_mesh_file(path: str | Path, *, mass_kg: float | None = None, density_kg
                      up_axis: Literal["auto", "y", "z"] = "auto", name: str | None = None,
                      coacd_threshold: float = DEFAULT_COACD_THRESHOLD,
                      max_pieces_per_part: int = DEFAULT_MAX_PIECES_PER_PART, coacd_resolution: int = 2000,
-                     seed: int = 0, part_names: Sequence[str] | None = None) -> LoadedMesh:
+                     seed: int = 0, part_names: Sequence[str] | None = None,
+                     coacd_options: Mapping[str, Any] | None = None) -> LoadedMesh:
     """Load a GLB/GLTF/OBJ file as a part-labelled object, with its file-to-object transform and source meshes.
 
     Args:
@@ -217,6 +231,8 @@ def load_mesh_file(path: str | Path, *, mass_kg: float | None = None, density_kg
         coacd_resolution: CoACD sampling resolution.
         seed: CoACD random seed (the decomposition is deterministic for a seed).
         part_names: optional new names for the parts, in file order (must match their number).
+        coacd_options: further ``coacd.run_coacd`` keyword arguments (e.g. ``preprocess_resolution``,
+            ``mcts_iterations``), overriding the ones above.
 
     Raises:
         MeshLoadError: missing/unreadable file, unsupported format, no meshes, or an implausible size.
@@ -262,7 +278,7 @@ def load_mesh_file(path: str | Path, *, mass_kg: float | None = None, density_kg
     for k, (raw, mesh) in enumerate(meshes):
         label = part_names[k] if part_names is not None else part_name_for(raw, object_name)
         pieces = _decompose(mesh, threshold=coacd_threshold, max_pieces=max_pieces_per_part,
-                            resolution=coacd_resolution, seed=seed, label=label)
+                            resolution=coacd_resolution, seed=seed, label=label, options=coacd_options or {})
         decomposed.append((label, raw, mesh, pieces))
 
     # Re-centre on the pieces (they are what the simulator collides with): footprint centre at 0, lowest at z = 0.
@@ -284,6 +300,10 @@ def load_mesh_file(path: str | Path, *, mass_kg: float | None = None, density_kg
         parts.append(PartSpec(label, tuple(_mesh_piece(p, shift) for p in pieces), float(m), friction,
                               _colour_of(mesh, k), graspable=thinnest <= GRIPPER_STROKE_M))
     spec = ObjectSpec(object_name, tuple(parts), f"loaded from {path.name}", str(path))
+    n_pieces = sum(len(p.pieces) for p in parts)
+    if n_pieces > MANY_PIECES:
+        log.warning("%s: %d convex pieces will slow the simulation; lower max_pieces_per_part (now %d) or raise "
+                    "coacd_threshold (now %g)", path, n_pieces, max_pieces_per_part, coacd_threshold)
 
     size = bounds(spec)
     log.info("loaded %s as object %r: %d parts, %d convex pieces, %.3f x %.3f x %.3f m, %.3f kg (%s) in %.2f s",
