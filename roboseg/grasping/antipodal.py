@@ -15,8 +15,9 @@ Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
    leave the cloud's bounding box without crossing the dilated occupied voxels); fingers (open by
    ``finger_clearance_m`` beyond the contacts), palm and wrist, covered by spheres, must keep clear of the cloud
    (looked up in its Euclidean distance field); no gripper box may go below the table.
-6. Score in [0, 1] = weighted antipodality (normals of the points at both fingers vs. the closing axis, mapped
-   through the friction cone), contact support (points at both fingers) and clearance (gap around the fingers).
+6. Score in [0, 1] = weighted antipodality (share of the points at both fingers whose normals lie in the friction
+   cone), contact support (such points at both fingers), clearance (gap around the fingers) and gravity-torque
+   resistance (the closing axis should cross, not follow, the torque the weight exerts about an off-centre grasp).
 7. Greedy pose NMS (translation and rotation radius; a grasp turned half a turn about its approach is the same
    grasp) and the top N, best first.
 
@@ -454,7 +455,15 @@ class AntipodalProposer(GraspProposer):
         s_clear = min_gap / margin
         wts = np.asarray(a.weights, dtype=np.float64)
         wts = wts / wts.sum()
-        score = wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear
+        # gravity torque about an off-centre grasp: a closing axis along the torque axis can only resist it by
+        # torsional pad friction, one across it by the pads' pressure distribution
+        lever = C - P.mean(axis=0)
+        lever[:, 2] = 0.0
+        lever_len = np.linalg.norm(lever, axis=1)
+        torque_axis = _normalise(np.cross([0.0, 0.0, 1.0], lever))
+        along = np.abs(np.sum(Y * torque_axis, axis=1)) * np.minimum(1.0, lever_len / a.torque_lever_m)
+        s_torque = np.broadcast_to(1.0 - along, shape)
+        score = wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear + wts[3] * s_torque
 
         pi, di, ki = np.nonzero(valid)
         if len(ki) == 0:
@@ -473,7 +482,8 @@ class AntipodalProposer(GraspProposer):
                              meta={"kind": str(kind[k]), "contact_width_m": float(Wp[k]),
                                    "antipodality": float(s_antip[pi[m], di[m], k]),
                                    "support": float(s_support[pi[m], di[m], k]),
-                                   "clearance": float(s_clear[pi[m], di[m], k])}))
+                                   "clearance": float(s_clear[pi[m], di[m], k]),
+                                   "torque": float(s_torque[pi[m], di[m], k])}))
         return out
 
     def _table_ok(self, C, Y, e1, e2, phis, depths, w_open) -> np.ndarray:

@@ -66,15 +66,18 @@ class AntipodalConfig(Section):
                                                    "grasped surface (noise) [m]")
     finger_clearance_m: float = Field(0.010, ge=0.0,
                                       description="extra opening on each side before closing [m]")
-    table_clearance_m: float = Field(0.002, ge=0.0, description="min gap between gripper boxes and the table [m]")
+    table_clearance_m: float = Field(0.006, ge=0.0, description="min gap between gripper boxes and the table [m]")
     table_band_m: float = Field(0.004, ge=0.0, description="points below table + this are treated as table [m]")
     nms_distance_m: float = Field(0.010, gt=0.0, description="pose NMS: translation radius [m]")
     nms_angle_rad: float = Field(math.radians(30.0), gt=0.0, description="pose NMS: rotation radius [rad]")
     top_n: int = Field(200, ge=1, description="candidates returned, best first [-]")
     min_contact_points: int = Field(2, ge=1, description="min points near each finger for a candidate [-]")
-    weights: tuple[float, float, float] = Field((0.5, 0.3, 0.2),
-                                                description="score weights: antipodality, contact support, "
-                                                            "clearance [-]")
+    weights: tuple[float, float, float, float] = Field(
+        (0.5, 0.3, 0.2, 0.4), description="score weights: antipodality, contact support, clearance, gravity-torque "
+                                          "resistance (closing axis across the torque the object's weight puts on "
+                                          "an off-centre grasp; centre of mass = cloud centroid) [-]")
+    torque_lever_m: float = Field(0.05, gt=0.0, description="lever arm (grasp to cloud centroid, horizontal) at "
+                                                            "which the torque term counts fully [m]")
 
     @field_validator("insertion_depths_m")
     @classmethod

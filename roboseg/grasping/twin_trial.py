@@ -1,0 +1,124 @@
+"""Execute a grasp in the digital twin, gripper only and kinematically: the acceptance check that proposals hold.
+
+The arm is set by IK (``RobotModel``) along a straight approach from a pre-grasp stand-off, the gripper closes
+with its force limit, the TCP lifts straight up, and the object's rise tells whether it held. No motion planning
+and no arm-collision check: this tests the grasp, not the path (that is the motion planner's job).
+Simulation only (MuJoCo twin); every call logs that it is simulated.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from roboseg.errors import RoboSegError
+from roboseg.geometry.transforms import Transform
+from roboseg.grasping.grasp import Grasp
+
+log = logging.getLogger(__name__)
+
+PREGRASP_STANDOFF_M = 0.10
+LIFT_HEIGHT_M = 0.10
+# A lift counts as held when the object rose at least this share of the lift.
+HELD_FRACTION = 0.8
+CARTESIAN_STEP_M = 0.01
+STEP_TIME_S = 0.04
+CLOSE_TIME_S = 1.2
+HOLD_TIME_S = 0.5
+CLOSE_FORCE_N = 40.0
+# Extra opening before closing, beyond the grasp's own width, capped at the stroke [m].
+OPENING_MARGIN_M = 0.0
+
+
+@dataclass
+class TwinTrial:
+    """Outcome: held (object rose >= HELD_FRACTION of the lift), part_ok (both fingers touch the grasp's part),
+    rise_m, contacts (part indices per finger after the lift), error (why it could not run, else '')."""
+
+
+    held: bool
+    part_ok: bool
+    rise_m: float
+    contacts: dict
+    error: str = ""
+    tcp_error_m: float = float("nan")  # TCP position error at the grasp pose, before closing
+    object_pushed_m: float = float("nan")  # how far the approach pushed the object before closing
+
+
+def _line(a: Transform, b: Transform, step_m: float) -> list[Transform]:
+    n = max(1, int(np.ceil(np.linalg.norm(b.translation - a.translation) / step_m)))
+    return [Transform.from_rt(a.rotation, a.translation + (b.translation - a.translation) * k / n, a.parent, a.child)
+            for k in range(1, n + 1)]
+
+
+def execute_grasp(twin, robot, grasp: Grasp, part_index: int | None = None, *,
+                  tcp_behind_fingertips_m: float | None = None) -> TwinTrial:
+    """Run ``grasp`` in ``twin`` (a ``roboseg.sim.twin.DigitalTwin``) with ``robot`` (a ``RobotModel``).
+
+    part_index: the object part the grasp should land on (checked against the pad contacts).
+    """
+    from roboseg.sim.scene import GRIPPER_MAX_OPENING_M
+
+    log.info("simulated grasp trial in the MuJoCo twin (gripper only, kinematic arm placement)")
+    kw = {} if tcp_behind_fingertips_m is None else {"tcp_behind_fingertips_m": tcp_behind_fingertips_m}
+    T_grasp = grasp.tcp_pose(**kw)
+    T_pre = grasp.pregrasp_tcp_pose(PREGRASP_STANDOFF_M, **kw)
+    T_lift = Transform.from_rt(T_grasp.rotation, T_grasp.translation + [0.0, 0.0, LIFT_HEIGHT_M], "base", "tcp")
+    try:
+        q = robot.ik(T_pre, robot.TCP, q_current=robot.cfg.home_q).q
+        path_in = [robot.ik(T, robot.TCP, q_current=q).q for T in _line(T_pre, T_grasp, CARTESIAN_STEP_M)]
+        q_grasp = path_in[-1] if path_in else q
+        path_up = []
+        qc = q_grasp
+        for T in _line(T_grasp, T_lift, CARTESIAN_STEP_M):
+            qc = robot.ik(T, robot.TCP, q_current=qc).q
+            path_up.append(qc)
+    except RoboSegError as exc:
+        return TwinTrial(False, False, 0.0, {}, f"IK: {exc}")
+    start_xyz = twin.object_pose().translation.copy()
+    z0 = float(start_xyz[2])
+    twin.set_gripper(min(GRIPPER_MAX_OPENING_M, grasp.width_m + OPENING_MARGIN_M))
+    twin.set_arm_state(q)
+    twin.step(0.3)
+    for qq in path_in:
+        twin.set_arm_targets(qq)
+        twin.step(STEP_TIME_S)
+    twin.step(0.2)
+    reached, rot_err = T_grasp.distance(twin.tcp_pose())
+    moved = float(np.linalg.norm(twin.object_pose().translation - np.asarray(start_xyz)))
+    twin.set_gripper(0.0, force_n=CLOSE_FORCE_N)
+    twin.step(CLOSE_TIME_S)
+    for qq in path_up:
+        twin.set_arm_targets(qq)
+        twin.step(STEP_TIME_S)
+    twin.step(HOLD_TIME_S)
+    rise = float(twin.object_pose().translation[2]) - z0
+    contacts = twin.pad_contacts()
+    part_ok = part_index is not None and part_index in contacts["left"] and part_index in contacts["right"]
+    held = rise >= HELD_FRACTION * LIFT_HEIGHT_M
+    return TwinTrial(held, part_ok, rise, contacts, tcp_error_m=reached, object_pushed_m=moved)
+
+
+def reach_check(robot, checker=None, *, standoff_m: float = PREGRASP_STANDOFF_M,
+                tcp_behind_fingertips_m: float | None = None):
+    """A feasibility callable for selection: IK along the straight approach from the pre-grasp stand-off, and, with
+    a ``roboseg.motion.collision.CollisionChecker`` (its scene set to the map cloud), no collision of the arm,
+    gripper or camera on the way (points between the fingers allowed)."""
+    kw = {} if tcp_behind_fingertips_m is None else {"tcp_behind_fingertips_m": tcp_behind_fingertips_m}
+
+    def feasible(grasp: Grasp):
+        T_grasp = grasp.tcp_pose(**kw)
+        T_pre = grasp.pregrasp_tcp_pose(standoff_m, **kw)
+        q = robot.ik(T_pre, robot.TCP, q_current=robot.cfg.home_q).q  # UnreachableError -> infeasible
+        path = [q] + [q := robot.ik(T, robot.TCP, q_current=q).q for T in _line(T_pre, T_grasp, CARTESIAN_STEP_M)]
+        if checker is not None:
+            opening = min(grasp.width_m, checker.gripper.max_opening_m)
+            for k, qq in enumerate(path):
+                rep = checker.check(qq, opening, allow_object_between_fingers=True)
+                if rep.colliding:
+                    return False, f"collision at approach sample {k}: {rep.pairs[:3]}"
+        return True, "reachable"
+
+    return feasible
