@@ -362,6 +362,21 @@ def test_mesh_loader_splits_by_material(tmp_path):
     assert spec.mass_kg > 0
 
 
+def test_mesh_loader_numbered_duplicates_are_instances_of_one_part(tmp_path):
+    scene = trimesh.Scene()
+    for name, x in (("body", 0.0), ("Handle.001", 0.06), ("Handle.002", -0.06)):
+        box = trimesh.creation.box(extents=(0.04 if name == "body" else 0.02, 0.03, 0.03))
+        box.apply_translation((x, 0.0, 0.015))
+        box.apply_transform(Z_UP_TO_Y_UP)
+        scene.add_geometry(box, geom_name=name, node_name=name)
+    scene.export(str(tmp_path / "pan.glb"))
+    spec = load_object(path=tmp_path / "pan.glb", object_name="frying_pan", mass_kg=0.5)
+    assert spec.name == "frying_pan"
+    assert spec.part_names == ["frying pan body", "frying pan handle", "frying pan handle"]
+    assert spec.part_indices("frying pan handle") == [1, 2]
+    assert np.allclose(geo.bounds(spec)[1] - geo.bounds(spec)[0], (0.14, 0.03, 0.03), atol=1e-9)
+
+
 def test_mesh_loader_rejects_bad_files(tmp_path):
     with pytest.raises(MeshLoadError, match="no such file"):
         load_object_file(tmp_path / "missing.glb")

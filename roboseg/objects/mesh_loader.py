@@ -242,7 +242,8 @@ def load_mesh_file(path: str | Path, *, mass_kg: float | None = None, density_kg
     if not path.is_file():
         raise MeshLoadError(str(path), "no such file")
     if path.suffix.lower() not in SUPPORTED_SUFFIXES:
-        raise MeshLoadError(str(path), f"unsupported format {path.suffix!r}; use one of {', '.join(SUPPORTED_SUFFIXES)}")
+        raise MeshLoadError(str(path), f"unsupported format {path.suffix!r}; "
+                                       f"use one of {', '.join(SUPPORTED_SUFFIXES)}")
     if path.stat().st_size == 0:
         raise MeshLoadError(str(path), "the file is empty (0 bytes)")
     if not scale > 0:
