@@ -5,11 +5,13 @@ For every candidate, the cloud points inside its closing region (grasp frame ``x
 dominant instance wins if it holds at least ``min_share`` of *all* points in the region (unlabelled points count
 against it, so a grasp over unlabelled surface stays unknown) and at least ``min_labelled_points`` votes; otherwise
 the candidate is "unknown" (instance -1, part None). One KD-tree ball query per candidate finds the points near
-its region; the box test and the vote are vectorised over all candidates at once.
+its region (the box is cut into slices along y, one small ball per slice); the box test and the vote are
+vectorised over all candidates at once.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 from dataclasses import dataclass, replace
 
@@ -59,6 +61,12 @@ class PartIndex:
         self.points, self.instance_ids = _check_cloud(points, instance_ids)
         self.part_of_instance = {int(k): str(v) for k, v in part_of_instance.items()}
         self.cfg = cfg or AssignmentConfig()
+        if self.cfg.voxel_m > 0 and len(self.points):
+            # one point per voxel (the first in cloud order): shares of a uniformly thinned cloud are unchanged
+            key = np.floor(self.points / self.cfg.voxel_m).astype(np.int64)
+            _, first = np.unique(key, axis=0, return_index=True)
+            first = np.sort(first)
+            self.points, self.instance_ids = self.points[first], self.instance_ids[first]
         self.tree = cKDTree(self.points) if len(self.points) else None
         unnamed = sorted(set(np.unique(self.instance_ids[self.instance_ids >= 0]).tolist())
                          - set(self.part_of_instance))
@@ -80,17 +88,28 @@ class PartIndex:
             return empty
         R = T[:, :3, :3]
         origin = T[:, :3, 3]
-        centre = origin - R[:, :, 0] * (d / 2.0)[:, None]
-        radius = 0.5 * np.sqrt(w ** 2 + d ** 2 + h ** 2) + 1e-9
+        # cover each (long, flat) box with slices along y, one small ball query per slice; a point counts only in
+        # the slice its y falls in, so nothing is counted twice
+        n_sl = np.maximum(1, np.ceil(w / np.maximum(np.maximum(d, h), 1e-6))).astype(np.int64)
+        cand_sl = np.repeat(np.arange(m), n_sl)
+        j = np.arange(len(cand_sl)) - np.repeat(np.cumsum(n_sl) - n_sl, n_sl)
+        sl_w = w[cand_sl] / n_sl[cand_sl]
+        y0 = -w[cand_sl] / 2.0 + j * sl_w
+        centre = (origin[cand_sl] - R[cand_sl, :, 0] * (d[cand_sl] / 2.0)[:, None]
+                  + R[cand_sl, :, 1] * (y0 + sl_w / 2.0)[:, None])
+        radius = 0.5 * np.sqrt(sl_w ** 2 + d[cand_sl] ** 2 + h[cand_sl] ** 2) + 1e-9
         hits = self.tree.query_ball_point(centre, radius, return_sorted=False)
-        counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=m)
+        counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=len(hits))
         if counts.sum() == 0:
             return empty
-        cand = np.repeat(np.arange(m), counts)
-        idx = np.fromiter((i for x in hits for i in x), dtype=np.int64, count=int(counts.sum()))
+        sl = np.repeat(np.arange(len(hits)), counts)
+        idx = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(counts.sum()))
+        cand = cand_sl[sl]
         local = np.einsum("pi,pij->pj", self.points[idx] - origin[cand], R[cand])
-        inside = ((local[:, 0] >= -d[cand]) & (local[:, 0] <= 0.0)
-                  & (np.abs(local[:, 1]) <= w[cand] / 2.0) & (np.abs(local[:, 2]) <= h[cand] / 2.0))
+        last = j[sl] == n_sl[cand] - 1
+        inside = ((local[:, 0] >= -d[cand]) & (local[:, 0] <= 0.0) & (np.abs(local[:, 2]) <= h[cand] / 2.0)
+                  & (local[:, 1] >= y0[sl]) & ((local[:, 1] < y0[sl] + sl_w[sl]) | (last & (local[:, 1] <= w[cand]
+                                                                                         / 2.0))))
         cand, idx = cand[inside], idx[inside]
         n_points = np.bincount(cand, minlength=m)
         ids = self.instance_ids[idx]

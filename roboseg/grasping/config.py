@@ -111,6 +111,8 @@ class AssignmentConfig(Section):
                              description="the dominant instance must hold this share of all points in the "
                                          "closing region (unlabelled points count against it) [-]")
     min_labelled_points: int = Field(3, ge=1, description="fewer labelled points in the region -> unknown [-]")
+    voxel_m: float = Field(0.0, ge=0.0, description="the cloud is thinned to one point per voxel of this size "
+                                                       "before voting (0: use every point) [m]")
 
 
 class GraspConfig(Section):
