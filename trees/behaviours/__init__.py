@@ -1,0 +1,1 @@
+"""Behaviours of the RoboSeg task tree."""
