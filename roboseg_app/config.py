@@ -19,6 +19,7 @@ from roboseg.hardware.config import HardwareConfig
 from roboseg.motion.config import MotionConfig
 from roboseg.perception.config import PerceptionConfig
 from roboseg.robot.config import RobotConfig
+from roboseg.runtime.config import RunConfig
 from roboseg.scan.config import ScanConfig
 from roboseg.sim.config import CameraConfig, SimConfig
 
@@ -38,6 +39,7 @@ class RoboSegConfig(Section):
     grasp: GraspConfig = Field(default_factory=GraspConfig)
     motion: MotionConfig = Field(default_factory=MotionConfig)
     hardware: HardwareConfig = Field(default_factory=HardwareConfig)
+    run: RunConfig = Field(default_factory=RunConfig)
 
 
 def _deep_merge(base: dict, update: dict) -> dict:
