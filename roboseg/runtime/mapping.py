@@ -119,14 +119,15 @@ def scan_into_mapper(cell, mapper, target: np.ndarray, scan_cfg: ScanConfig, rob
     model = RobotModel(robot_cfg)
     plan = plan_scan(model, np.asarray(target, dtype=np.float64), scan_cfg, cell.arm.joint_positions(), rng)
     last = [0.0]
+    t_start = cell.arm.time()
 
     def on_frame(frame: RGBDFrame) -> None:
         mapper.submit(frame)
         now = time.perf_counter()
         if now - last[0] > PROGRESS_PERIOD_S:
             last[0] = now
-            job.report(f"frame {frame.index + 1}, {frame.timestamp:.1f} s of {plan.duration_s:.1f} s "
-                       f"({len(plan.views)} views)")
+            job.report(f"frame {frame.index + 1}, {frame.timestamp - t_start:.1f} s of {plan.duration_s:.1f} s "
+                       f"of motion ({len(plan.views)} views)")
 
     stats = execute_scan(cell.arm, cell.camera, plan, scan_cfg.fps, on_frame)
     return ScanRecord(kind, np.asarray(target, float).round(4).tolist(), part, len(plan.views), stats.frames,

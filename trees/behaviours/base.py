@@ -64,7 +64,7 @@ class RoboSegBehaviour(py_trees.behaviour.Behaviour):
         """FAILURE with ``message`` as feedback; recorded in the run's failure list (the last one explains a
         failed run in ``result.json``)."""
         self.feedback_message = message
-        log.warning("%s: FAILURE: %s", self.name, message)
+        log.info("%s: FAILURE: %s", self.name, message)
         if record and self.ctx is not None:
             self.ctx.failures.append((self.name, self.STAGE, message))
         return Status.FAILURE
