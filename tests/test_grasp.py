@@ -99,25 +99,35 @@ def test_assignment_ignores_points_outside_the_box():
     assert res.instance_id == 1 and res.part_share == pytest.approx(1.0)
 
 
-def test_assignment_vectorised_matches_brute_force():
+@pytest.mark.parametrize("cell_m", [0.003, 0.006, 0.02])
+def test_assignment_vectorised_matches_brute_force(cell_m):
+    """The grid-accelerated vote equals a per-candidate brute-force box test, whatever the grid cell size (it
+    changes speed only); instance ids need not be contiguous; boxes may stick out of the cloud."""
     rng = np.random.default_rng(2)
-    pts = rng.uniform(-0.05, 0.05, (3000, 3))
-    ids = np.where(pts[:, 0] > 0.01, 1, np.where(pts[:, 0] < -0.01, 2, -1))
+    pts = rng.uniform(-0.05, 0.05, (3000, 3)) + [0.4, 0.1, 0.05]
+    rel_x = pts[:, 0] - 0.4
+    ids = np.where(rel_x > 0.01, 7, np.where(rel_x < -0.01, 42, -1))
     grasps = []
     for _ in range(200):
-        T = Transform.from_rotvec(rng.normal(size=3), rng.uniform(-0.04, 0.04, 3), "base", "grasp")
+        T = Transform.from_rotvec(rng.normal(size=3), rng.uniform(-0.06, 0.06, 3) + [0.4, 0.1, 0.05], "base",
+                                  "grasp")
         grasps.append(Grasp(T, rng.uniform(0.01, 0.08), rng.uniform(0.005, 0.04), 0.022, 1.0, "t"))
-    cfg = AssignmentConfig(min_share=0.6, min_labelled_points=3)
-    got = PartIndex(pts, ids, {1: "a", 2: "b"}, cfg).assign(grasps)
+    cfg = AssignmentConfig(min_share=0.6, min_labelled_points=3, grid_cell_m=cell_m)
+    index = PartIndex(pts, ids, {7: "a", 42: "b"}, cfg)
+    got = index.assign(grasps)
+    arrays = index.assign_arrays(np.stack([g.T_base_grasp.matrix for g in grasps]), [g.width_m for g in grasps],
+                                 [g.depth_m for g in grasps], 0.022)
     n_known = 0
-    for g, r in zip(grasps, got):
+    for k, (g, r) in enumerate(zip(grasps, got)):
         local = g.T_base_grasp.inverse().apply(pts)
         lo, hi = g.closing_region()
         inside = np.all((local >= lo) & (local <= hi), axis=1)
-        votes = {i: int(np.sum(ids[inside] == i)) for i in (1, 2)}
+        votes = {i: int(np.sum(ids[inside] == i)) for i in (7, 42)}
         best = max(votes, key=lambda i: (votes[i], -i))
         ok = inside.sum() > 0 and votes[best] >= 3 and votes[best] / inside.sum() >= 0.6
         assert r.instance_id == (best if ok else None)
+        assert r.part == ({7: "a", 42: "b"}[best] if ok else None)
+        assert arrays.n_points[k] == inside.sum() and arrays.n_labelled[k] == np.sum(ids[inside] >= 0)
         n_known += ok
     assert n_known > 20  # the check above is not vacuous
     assert coverage(got) == pytest.approx(n_known / len(grasps))

@@ -4,19 +4,25 @@ For every candidate, the cloud points inside its closing region (grasp frame ``x
 ``|y| <= width / 2``, ``|z| <= height / 2``; see ``roboseg.grasping.grasp``) vote with their instance id. The
 dominant instance wins if it holds at least ``min_share`` of *all* points in the region (unlabelled points count
 against it, so a grasp over unlabelled surface stays unknown) and at least ``min_labelled_points`` votes; otherwise
-the candidate is "unknown" (instance -1, part None). One KD-tree ball query per candidate finds the points near
-its region (the box is cut into slices along y, one small ball per slice); the box test and the vote are
-vectorised over all candidates at once.
+the candidate is "unknown" (instance -1, part None).
+
+Speed: the cloud is sorted once into a hashed grid of ``grid_cell_m`` cells (the spatial index, built in
+``PartIndex``). For all candidates at once, the cells of each region's axis-aligned bounding box are enumerated and
+kept where the cell can touch the region (separating-axis test on the box axes, and the cell centre within half a
+cell diagonal of the box); the points of the kept cells are gathered as contiguous runs of the sorted cloud (float32,
+relative to the grid corner: ~10 nm rounding at the box faces), tested against the box in the grasp frame (one
+small matrix product per candidate) and counted with one ``bincount``. No per-point Python objects are made, so
+the cost grows with the number of (candidate, nearby point) pairs only. The result does not depend on the cell
+size; ``tests/test_grasp.py`` checks it against a brute-force box test.
 """
 
 from __future__ import annotations
 
-import itertools
+import copy
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from roboseg.grasping.config import AssignmentConfig
 from roboseg.grasping.grasp import Grasp, grasp_matrices
@@ -24,6 +30,8 @@ from roboseg.grasping.grasp import Grasp, grasp_matrices
 log = logging.getLogger(__name__)
 
 UNKNOWN_INSTANCE = -1
+# Relative slack of the cell-near-box test (floating point): a cell is never dropped by rounding.
+_NEAR_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,68 @@ def _check_cloud(points, instance_ids) -> tuple[np.ndarray, np.ndarray]:
     return pts, ids.astype(np.int64)
 
 
+def _ragged(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For groups of the given sizes: (group of each element, index of the element within its group)."""
+    total = int(counts.sum())
+    owner = np.repeat(np.arange(len(counts)), counts)
+    within = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    return owner, within
+
+
+class _CellGrid:
+    """The cloud sorted by grid cell: occupied cell keys (sorted), their first point and point count."""
+
+    def __init__(self, points: np.ndarray, cell_m: float):
+        self.cell = float(cell_m)
+        self.lo = points.min(axis=0)
+        ijk = np.floor((points - self.lo) / self.cell).astype(np.int64)
+        self.dims = ijk.max(axis=0) + 1
+        key = self.key(ijk[:, 0], ijk[:, 1], ijk[:, 2])
+        self.order = np.argsort(key, kind="stable")
+        self.keys, self.start, self.count = np.unique(key[self.order], return_index=True, return_counts=True)
+        self.points = points[self.order]
+        self.points32 = (self.points - self.lo).astype(np.float32)
+
+    def key(self, i, j, k):
+        return (i * self.dims[1] + j) * self.dims[2] + k
+
+    def near_cells(self, R: np.ndarray, centre: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(candidate, occupied-cell position) pairs, grouped by candidate, for every occupied cell that can touch
+        the box of each candidate (rotation R (M, 3, 3) whose columns are the box axes, centre (M, 3), half-extents
+        (M, 3) along those axes)."""
+        s = self.cell
+        reach = np.einsum("mij,mj->mi", np.abs(R), half)  # half-size of each box's axis-aligned bounding box
+        c0 = np.maximum(np.floor((centre - reach - self.lo) / s).astype(np.int64), 0)
+        c1 = np.minimum(np.floor((centre + reach - self.lo) / s).astype(np.int64), self.dims - 1)
+        n = np.maximum(c1 - c0 + 1, 0)
+        per = n.prod(axis=1)
+        cand, k = _ragged(per)
+        nx, ny = np.repeat(n[:, 0], per), np.repeat(n[:, 1], per)
+        ix = k % nx
+        rest = k // nx
+        iy, iz = rest % ny, rest // ny
+        # box-frame coordinates of the cell centres: first cell's + ix, iy, iz steps along the base axes
+        first = np.einsum("mji,mj->mi", R, self.lo + (c0 + 0.5) * s - centre)
+        # a cell can touch the box only if (separating axes) its projection onto every box axis overlaps the
+        # box's, and its centre lies within half a cell diagonal of the box
+        cube = 0.5 * s * np.abs(R).sum(axis=1) * (1.0 + _NEAR_SLACK)  # the cell's projection radius per box axis
+        d2 = np.zeros(len(cand))
+        near = np.ones(len(cand), bool)
+        for a in range(3):
+            la = (np.repeat(first[:, a], per) + ix * np.repeat(s * R[:, 0, a], per)
+                  + iy * np.repeat(s * R[:, 1, a], per) + iz * np.repeat(s * R[:, 2, a], per))
+            out = np.maximum(np.abs(la) - np.repeat(half[:, a], per), 0.0)
+            near &= out <= np.repeat(cube[:, a], per)
+            d2 += out * out
+        near &= d2 <= 0.75 * s * s * (1.0 + _NEAR_SLACK)
+        cand = cand[near]
+        key = self.key(np.repeat(c0[:, 0], per)[near] + ix[near], np.repeat(c0[:, 1], per)[near] + iy[near],
+                       np.repeat(c0[:, 2], per)[near] + iz[near])
+        pos = np.minimum(np.searchsorted(self.keys, key), len(self.keys) - 1)
+        occupied = self.keys[pos] == key
+        return cand[occupied], pos[occupied]
+
+
 class PartIndex:
     """A labelled cloud (base frame) prepared for assigning grasps to parts.
 
@@ -67,9 +137,13 @@ class PartIndex:
             _, first = np.unique(key, axis=0, return_index=True)
             first = np.sort(first)
             self.points, self.instance_ids = self.points[first], self.instance_ids[first]
-        self.tree = cKDTree(self.points) if len(self.points) else None
-        unnamed = sorted(set(np.unique(self.instance_ids[self.instance_ids >= 0]).tolist())
-                         - set(self.part_of_instance))
+        self.grid = _CellGrid(self.points, self.cfg.grid_cell_m) if len(self.points) else None
+        # instance ids as compact labels 1..K in grid order (0 = unlabelled), for one bincount vote
+        self.instances = np.unique(self.instance_ids[self.instance_ids >= 0])
+        if self.grid is not None:
+            ids = self.instance_ids[self.grid.order]
+            self._label = np.where(ids >= 0, np.searchsorted(self.instances, ids) + 1, 0)
+        unnamed = sorted(set(self.instances.tolist()) - set(self.part_of_instance))
         if unnamed:
             log.warning("instances %s have labelled points but no part name; they count as unknown", unnamed)
 
@@ -82,58 +156,50 @@ class PartIndex:
         T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
         m = T.shape[0]
         w, d, h = (np.broadcast_to(np.asarray(v, dtype=np.float64), (m,)) for v in (width_m, depth_m, height_m))
-        empty = AssignmentArrays(np.full(m, UNKNOWN_INSTANCE, np.int64), np.zeros(m), np.zeros(m, np.int64),
-                                 np.zeros(m, np.int64))
-        if m == 0 or self.tree is None:
-            return empty
-        R = T[:, :3, :3]
-        origin = T[:, :3, 3]
-        # cover each (long, flat) box with slices along y, one small ball query per slice; a point counts only in
-        # the slice its y falls in, so nothing is counted twice
-        n_sl = np.maximum(1, np.ceil(w / np.maximum(np.maximum(d, h), 1e-6))).astype(np.int64)
-        cand_sl = np.repeat(np.arange(m), n_sl)
-        j = np.arange(len(cand_sl)) - np.repeat(np.cumsum(n_sl) - n_sl, n_sl)
-        sl_w = w[cand_sl] / n_sl[cand_sl]
-        y0 = -w[cand_sl] / 2.0 + j * sl_w
-        centre = (origin[cand_sl] - R[cand_sl, :, 0] * (d[cand_sl] / 2.0)[:, None]
-                  + R[cand_sl, :, 1] * (y0 + sl_w / 2.0)[:, None])
-        radius = 0.5 * np.sqrt(sl_w ** 2 + d[cand_sl] ** 2 + h[cand_sl] ** 2) + 1e-9
-        hits = self.tree.query_ball_point(centre, radius, return_sorted=False)
-        counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=len(hits))
-        if counts.sum() == 0:
-            return empty
-        sl = np.repeat(np.arange(len(hits)), counts)
-        idx = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(counts.sum()))
-        cand = cand_sl[sl]
-        local = np.einsum("pi,pij->pj", self.points[idx] - origin[cand], R[cand])
-        last = j[sl] == n_sl[cand] - 1
-        inside = ((local[:, 0] >= -d[cand]) & (local[:, 0] <= 0.0) & (np.abs(local[:, 2]) <= h[cand] / 2.0)
-                  & (local[:, 1] >= y0[sl]) & ((local[:, 1] < y0[sl] + sl_w[sl]) | (last & (local[:, 1] <= w[cand]
-                                                                                         / 2.0))))
-        cand, idx = cand[inside], idx[inside]
-        n_points = np.bincount(cand, minlength=m)
-        ids = self.instance_ids[idx]
-        lab = ids >= 0
-        n_labelled = np.bincount(cand[lab], minlength=m)
         instance = np.full(m, UNKNOWN_INSTANCE, np.int64)
+        empty = AssignmentArrays(instance, np.zeros(m), np.zeros(m, np.int64), np.zeros(m, np.int64))
+        if m == 0 or self.grid is None:
+            return empty
+        R, origin = T[:, :3, :3], T[:, :3, 3]
+        half = np.stack([d, w, h], axis=1) / 2.0
+        centre = origin - R[:, :, 0] * half[:, :1]  # the closing region's centre
+        cand, pos = self.grid.near_cells(R, centre, half)
+        runs = self.grid.count[pos]
+        n_pairs = np.bincount(cand, weights=runs, minlength=m).astype(np.int64)
+        if n_pairs.sum() == 0:
+            return empty
+        # point index (into the sorted cloud) of every (candidate, nearby point) pair, grouped by candidate
+        idx = np.arange(int(runs.sum())) + np.repeat(self.grid.start[pos] - (np.cumsum(runs) - runs), runs)
+        bounds = np.concatenate([[0], np.cumsum(n_pairs)])
+        # box bounds shifted by the origin in the grasp frame: local = p @ R - origin @ R
+        o_local = np.einsum("mi,mij->mj", origin - self.grid.lo, R)
+        # float32 coordinates relative to the grid corner halve the memory traffic of the gather (rounding:
+        # ~10 nm at the box faces, far below any sensor's resolution)
+        lo = (np.stack([-d, -w / 2.0, -h / 2.0], axis=1) + o_local).astype(np.float32)
+        hi = (np.stack([np.zeros(m), w / 2.0, h / 2.0], axis=1) + o_local).astype(np.float32)
+        near = self.grid.points32[idx]
+        R32 = R.astype(np.float32)
+        inside = np.empty(len(idx), bool)
+        for c in np.nonzero(n_pairs)[0]:  # one small product per candidate: its points in its grasp frame
+            a, b = bounds[c], bounds[c + 1]
+            local = near[a:b] @ R32[c]
+            x, y, z = local[:, 0], local[:, 1], local[:, 2]
+            inside[a:b] = ((x >= lo[c, 0]) & (x <= hi[c, 0]) & (y >= lo[c, 1]) & (y <= hi[c, 1])
+                           & (z >= lo[c, 2]) & (z <= hi[c, 2]))
+        owner = np.repeat(np.arange(m), n_pairs)[inside]
+        k1 = len(self.instances) + 1
+        votes = np.bincount(owner * k1 + self._label[idx[inside]], minlength=m * k1).reshape(m, k1)
+        n_points = votes.sum(axis=1)
+        n_labelled = n_points - votes[:, 0]
         share = np.zeros(m)
-        if lab.any():
-            c, i = cand[lab], ids[lab]
-            key = c * (int(i.max()) + 1) + i
-            uniq, votes = np.unique(key, return_counts=True)
-            kc, ki = uniq // (int(i.max()) + 1), uniq % (int(i.max()) + 1)
-            # best instance per candidate: most votes, ties to the lower id (deterministic)
-            order = np.lexsort((ki, -votes, kc))
-            kc, ki, votes = kc[order], ki[order], votes[order]
-            first = np.ones(len(kc), bool)
-            first[1:] = kc[1:] != kc[:-1]
-            kc, ki, votes = kc[first], ki[first], votes[first]
-            s = votes / np.maximum(n_points[kc], 1)
-            ok = (s >= self.cfg.min_share) & (votes >= self.cfg.min_labelled_points)
-            named = np.fromiter((int(x) in self.part_of_instance for x in ki), dtype=bool, count=len(ki))
-            ok &= named
-            share[kc] = s
-            instance[kc[ok]] = ki[ok]
+        if k1 > 1:
+            best = votes[:, 1:].argmax(axis=1)  # most votes, ties to the lower instance id
+            top = votes[np.arange(m), best + 1]
+            share = top / np.maximum(n_points, 1)
+            best_id = self.instances[best]
+            named = np.isin(best_id, np.fromiter(self.part_of_instance, dtype=np.int64))
+            ok = (top > 0) & (share >= self.cfg.min_share) & (top >= self.cfg.min_labelled_points) & named
+            instance[ok] = best_id[ok]
         return AssignmentArrays(instance, share, n_points, n_labelled)
 
     def assign(self, grasps: list[Grasp]) -> list[Grasp]:
@@ -143,13 +209,20 @@ class PartIndex:
         res = self.assign_arrays(grasp_matrices(grasps), [g.width_m for g in grasps],
                                  [g.depth_m for g in grasps], [g.height_m for g in grasps])
         out = []
-        for g, inst, s in zip(grasps, res.instance, res.share):
-            if inst == UNKNOWN_INSTANCE:
-                out.append(replace(g, part=None, instance_id=None, part_share=float(s)))
-            else:
-                out.append(replace(g, part=self.part_of_instance[int(inst)], instance_id=int(inst),
-                                   part_share=float(s)))
+        for g, inst, s in zip(grasps, res.instance.tolist(), res.share.tolist()):
+            known = inst != UNKNOWN_INSTANCE
+            out.append(_with_part(g, self.part_of_instance[inst] if known else None, inst if known else None, s))
         return out
+
+
+def _with_part(g: Grasp, part: str | None, instance_id: int | None, share: float) -> Grasp:
+    """A copy of an (already validated) grasp with its part fields set; cheaper than ``dataclasses.replace``,
+    which re-runs the validation of every field (it dominated the assignment of 1,000 candidates)."""
+    out = copy.copy(g)
+    object.__setattr__(out, "part", part)
+    object.__setattr__(out, "instance_id", instance_id)
+    object.__setattr__(out, "part_share", share)
+    return out
 
 
 def coverage(grasps: list[Grasp]) -> float:

@@ -113,6 +113,9 @@ class AssignmentConfig(Section):
     min_labelled_points: int = Field(3, ge=1, description="fewer labelled points in the region -> unknown [-]")
     voxel_m: float = Field(0.0, ge=0.0, description="the cloud is thinned to one point per voxel of this size "
                                                        "before voting (0: use every point) [m]")
+    grid_cell_m: float = Field(0.006, gt=0.0, description="cell size of the point grid that finds the points "
+                                                           "near each closing region (speed only, results do not "
+                                                           "depend on it) [m]")
 
 
 class GraspConfig(Section):
