@@ -25,6 +25,8 @@ CLOUD_PICTURE_POINTS = 12000
 PALETTE = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
            (240, 50, 230), (210, 245, 60), (0, 128, 128), (170, 110, 40)]
 UNLABELLED_RGB = (170, 170, 170)
+# Pictures show the map around the labelled points, grown by this much [m].
+PICTURE_MARGIN_M = 0.06
 
 
 def part_colours(names: list[str]) -> dict[str, tuple[int, int, int]]:
@@ -69,6 +71,20 @@ def mask_overlay(image: np.ndarray, masks, colours: dict[str, tuple[int, int, in
     return np.vstack([img, panel])
 
 
+def object_region(m, margin_m: float = PICTURE_MARGIN_M) -> np.ndarray:
+    """Mask of the map points near the object: inside the labelled points' box (above the table) grown by
+    ``margin_m``; everything above the table when nothing is labelled. Keeps pictures on the object."""
+    from roboseg.runtime.mapping import DEFAULT_TABLE_MARGIN_M, TABLE_TOP_Z_M
+
+    above = m.points[:, 2] > TABLE_TOP_Z_M + DEFAULT_TABLE_MARGIN_M
+    lab = above & m.labelled_mask
+    if np.count_nonzero(lab) < 3:
+        return above
+    lo = m.points[lab].min(axis=0) - margin_m
+    hi = m.points[lab].max(axis=0) + margin_m
+    return np.all((m.points >= lo) & (m.points <= hi), axis=1)
+
+
 def draw_labelled_cloud(path: Path, m, colours: dict[str, tuple[int, int, int]], title: str,
                         rng: np.random.Generator | None = None) -> Path:
     """The map's points above the table, coloured by part (grey = unlabelled), from two viewpoints."""
@@ -78,7 +94,7 @@ def draw_labelled_cloud(path: Path, m, colours: dict[str, tuple[int, int, int]],
     from roboseg.runtime.mapping import DEFAULT_TABLE_MARGIN_M, TABLE_TOP_Z_M
 
     rng = rng or np.random.default_rng(0)
-    keep = m.points[:, 2] > TABLE_TOP_Z_M + DEFAULT_TABLE_MARGIN_M
+    keep = object_region(m) & (m.points[:, 2] > TABLE_TOP_Z_M + DEFAULT_TABLE_MARGIN_M)
     pts, ids = m.points[keep], m.instance_ids[keep]
     names = m.part_of(ids)
     if len(pts) > CLOUD_PICTURE_POINTS:
@@ -132,8 +148,9 @@ def write_run_artefacts(ctx, data: dict, result: dict) -> Path:
                      f"{result.get('target_parts')}; selected: "
                      f"{prop.candidates[selected].part if selected is not None else 'none'}")
             try:
-                ctx.add_artefact("grasps_picture", draw_grasp_picture(out / GRASP_PICTURE_FILE, m, prop, selected,
-                                                                      ctx.cfg.grasp, title))
+                near = m.subset(object_region(m))
+                ctx.add_artefact("grasps_picture", draw_grasp_picture(out / GRASP_PICTURE_FILE, near, prop,
+                                                                      selected, ctx.cfg.grasp, title))
             except Exception:  # noqa: BLE001
                 log.exception("grasp picture failed")
     kf_files = []
@@ -281,7 +298,7 @@ def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> st
     if g:
         h.append(f"<p>{g.get('n_candidates')} candidates by {_e(g.get('proposer'))}, share on a known part "
                  f"{float(g.get('coverage') or 0):.2f}, {g.get('ranked_target_candidates')} on the target part(s); "
-                 f"the unfiltered top-1 candidate was on {_e(g.get('top1_part'))}.</p>")
+                 f"the unfiltered top-1 candidate was on {_e(g.get('top1_part') or 'no known part')}.</p>")
     att = result.get("attempts") or []
     if att:
         h.append("<table><tr><th>round</th><th>rank</th><th>candidate</th><th>part</th><th>score</th>"
