@@ -30,7 +30,7 @@ from py_trees.decorators import FailureIsSuccess, Retry
 from trees import keys
 from trees.behaviours.grasping import (ExecuteGrasp, NextCandidate, PlanGraspMotion, ProposeGrasps, Retreat,
                                        ReturnHome, VerifyLift)
-from trees.behaviours.mapping import (CheckCoverage, DrainMapper, ExportMap, RescanWeakPart, ScanObject,
+from trees.behaviours.mapping import (CheckCoverage, DrainMapper, ExportMap, RescanWeakPart, ReuseMap, ScanObject,
                                       StartMapper, StopMapper)
 from trees.behaviours.perception import CaptureFirstView, DiscoverParts, FallbackParts, ResolveTask
 from trees.behaviours.preflight import Preflight
@@ -90,18 +90,22 @@ def build_task_tree(cfg, ctx=None) -> py_trees.behaviour.Behaviour:
             FallbackParts("fallback parts", ctx),
         ]),
     ])
-    scan = Sequence("scan and map", memory=True, children=[
-        StartMapper("start mapper", ctx), ScanObject("scan object", ctx), DrainMapper("drain mapper", ctx),
-        ExportMap("export map", ctx)])
+    reuse = run.reuse_map is not None
+    if reuse:  # a debugging run on an earlier run's map: nothing to extend, so no rescans
+        scan = ReuseMap("reuse map", ctx)
+    else:
+        scan = Sequence("scan and map", memory=True, children=[
+            StartMapper("start mapper", ctx), ScanObject("scan object", ctx), DrainMapper("drain mapper", ctx),
+            ExportMap("export map", ctx)])
     coverage_children = [CheckCoverage("coverage of target parts", ctx)]
-    if run.max_coverage_rescans > 0:
+    if run.max_coverage_rescans > 0 and not reuse:
         coverage_children.append(Retry(
             "rescan until covered", Sequence("rescan weak part", memory=True, children=[
                 *_rescan(ctx, " (coverage)"), CheckCoverage("coverage after rescan", ctx)]),
             num_failures=run.max_coverage_rescans))
     coverage = Selector("target parts covered", memory=True, children=coverage_children)
     rounds = [Sequence("grasp round 1", memory=True, children=[_propose(cfg, ctx, ""), _attempts(cfg, ctx, "")])]
-    if run.rescan_after_failures:
+    if run.rescan_after_failures and not reuse:
         rounds.append(Sequence("rescan once, grasp round 2", memory=True, children=[
             *_rescan(ctx, " (round 2)"), _propose(cfg, ctx, " (round 2)"), _attempts(cfg, ctx, " (round 2)")]))
     grasp = Selector("grasp the target part", memory=True, children=rounds) if len(rounds) > 1 else rounds[0]

@@ -91,6 +91,10 @@ class Cell(abc.ABC):
     def hold(self, seconds: float) -> None:
         """Let the arm come to rest after a stop (the twin steps its physics; hardware needs nothing)."""
 
+    def arm_speed(self) -> float | None:
+        """Fastest joint speed now (rad/s), where the cell can measure it."""
+        return None
+
     def reset(self, seed: int) -> None:
         """Put the scene back for a new trial (the twin does it itself; on hardware the operator does)."""
         raise NotImplementedError(f"the {self.name} cell cannot reset itself: the operator resets the scene")
@@ -178,6 +182,11 @@ class SimCell(Cell):
             return
         self.twin.set_arm_targets(self.twin.joint_positions())
         self.twin.step(seconds)
+
+    def arm_speed(self) -> float | None:
+        if self.twin is None:
+            return None
+        return float(np.max(np.abs(self.twin.joint_velocities())))
 
     def reset(self, seed: int) -> None:
         from roboseg.sim.scan import placement_for_seed

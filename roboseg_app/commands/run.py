@@ -25,6 +25,8 @@ CONFIG_FILE = "config.yaml"
 TICKS_FILE = "ticks.jsonl"
 TREE_FILE = "tree.svg"
 TREE_FINAL_FILE = "tree_final.svg"
+# The arm counts as at rest (stopped) when no joint moves faster than this [rad/s].
+ARM_REST_SPEED_RAD_S = 0.01
 LOG_FORMAT = "%(asctime)s.%(msecs)03d %(levelname)-7s %(threadName)s %(name)s: %(message)s"
 
 
@@ -191,6 +193,12 @@ def _finalise(ctx, out: Path, tick_log, runner, status: str, error_text: str | N
         result = assemble_result(ctx, data, status="interrupted" if interrupted else
                                  (status if status != "success" else None), failure_reason=reason)
     result["ticks"] = runner.ticks if runner is not None else 0
+    try:
+        speed = ctx.call("arm speed", ctx.cell.arm_speed, timeout=10.0) if ctx.cell.connected else None
+    except Exception:  # noqa: BLE001
+        speed = None
+    result["arm_speed_rad_s"] = None if speed is None else round(speed, 5)
+    result["arm_at_rest"] = None if speed is None else bool(speed < ARM_REST_SPEED_RAD_S)
     write_json_atomic(out / RESULT_FILE, result)
     if tick_log is not None:
         tick_log.end(status=result["status"], success=result["success"], ticks=result["ticks"],
@@ -242,6 +250,8 @@ def _run(args) -> int:
     cfg = config_from_args(args)
     seed = cfg.seed if args.seed is None else args.seed
     cfg.seed = seed
+    if args.reuse_map:
+        cfg.run.reuse_map = args.reuse_map
     name = args.object or (Path(args.object_file).stem if args.object_file else None)
     request = RunRequest(task=args.task, object_name=name, seed=seed, object_file=args.object_file,
                          judge_parts=_parse_targets(args.target))
@@ -268,5 +278,7 @@ def register(sub) -> None:
     p.add_argument("--target", metavar="PARTS", default=None,
                    help="comma-separated library part name(s) that count as the right part for part success "
                         "(default: the parts the task resolves to)")
+    p.add_argument("--reuse-map", metavar="DIR", default=None,
+                   help="skip the scan: grasp on the map folder of an earlier run of the same object and seed")
     p.add_argument("--show-tree", action="store_true", help="print the whole tree with statuses on every change")
     p.set_defaults(handler=_run)

@@ -117,8 +117,8 @@ class NextCandidate(RoboSegBehaviour):
         return self.succeed(f"rank {cursor} (candidate {idx}) on {g.part!r}, score {g.score:.3f}")
 
 
-class _AttemptBehaviour(JobBehaviour):
-    """Records into the candidate's Attempt (which is also appended to the attempts list)."""
+class _RecordsAttempts:
+    """Mixin: keeps the candidate's Attempt in the attempts list (appended once, updated in place)."""
 
     def record(self, att: rt.Attempt) -> None:
         attempts = list(self.get(keys.ATTEMPTS, []) or [])
@@ -127,7 +127,7 @@ class _AttemptBehaviour(JobBehaviour):
         self.set(keys.ATTEMPTS, attempts)
 
 
-class PlanGraspMotion(_AttemptBehaviour):
+class PlanGraspMotion(_RecordsAttempts, JobBehaviour):
     """IK (collision-vetoed branches) + collision-checked approach and lift + Ruckig timing for the candidate,
     against the current map. FAILURE with the planner's reason (unreachable, collision, joint limit...)."""
 
@@ -174,7 +174,7 @@ class PlanGraspMotion(_AttemptBehaviour):
         return self.succeed(f"candidate {att.index}: {motion.duration:.1f} s of motion, branch {motion.ik_branch}")
 
 
-class ExecuteGrasp(_AttemptBehaviour):
+class ExecuteGrasp(_RecordsAttempts, JobBehaviour):
     """Open, move to the pre-grasp, approach, close, lift, hold, then place back and release (or release where it
     is when the lift did not hold). FAILURE only when the arm was stopped; the lift is judged by VerifyLift."""
 
@@ -219,7 +219,7 @@ def _next_stage(stages: list[str]) -> str:
     return "the motion"
 
 
-class VerifyLift(_AttemptBehaviour):
+class VerifyLift(_RecordsAttempts, RoboSegBehaviour):
     """SUCCESS when the lift held (physical success, from the cell's verifier); FAILURE with the verifier's reason.
     Part success is recorded, never acted on: the tree does not steer by ground truth."""
 

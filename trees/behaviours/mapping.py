@@ -183,6 +183,53 @@ class ExportMap(JobBehaviour):
                             f"{len(m.instances)} instances of {sorted(parts)}")
 
 
+class ReuseMap(JobBehaviour):
+    """Load the map folder of an earlier run (``run.reuse_map``) instead of scanning, and copy it into this run's
+    folder. The earlier run must have had the same object and seed (in the twin: the same placement)."""
+
+    READS = (keys.REQUEST, keys.MAP_VERSION)
+    WRITES = (keys.MAP, keys.MAP_VERSION)
+    STAGE = "mapping"
+    WORKER = "compute"
+    SUMMARY = "map folder of an earlier run"
+
+    def start(self):
+        import json
+        import shutil
+        from pathlib import Path
+
+        from roboseg.errors import ConfigError
+        from roboseg.mapping.io import load_map
+
+        ctx = self.ctx
+        src = Path(ctx.cfg.run.reuse_map)
+        req = self.get(keys.REQUEST)
+        out = ctx.path(MAP_DIR)
+
+        def work(job):
+            earlier = src.parent / "result.json"
+            if earlier.exists():
+                r = json.loads(earlier.read_text())
+                if (r.get("object"), r.get("seed")) != (req.object_name, req.seed):
+                    raise ConfigError(f"run.reuse_map {src} comes from a run of {r.get('object')!r} with seed "
+                                      f"{r.get('seed')}, not {req.object_name!r} with seed {req.seed}: the object "
+                                      "would not be where the map says")
+            else:
+                log.warning("reusing %s without its run's result.json: make sure the object has not moved", src)
+            m = load_map(src)
+            for f in src.iterdir():
+                if f.is_file():
+                    shutil.copy2(f, out / f.name)
+            return m
+        return work
+
+    def finish(self, m) -> Status:
+        self.set(keys.MAP, m)
+        self.set(keys.MAP_VERSION, int(self.get(keys.MAP_VERSION, 0) or 0) + 1)
+        self.ctx.add_artefact("map", self.ctx.run_dir / MAP_DIR)
+        return self.succeed(f"reused {self.ctx.cfg.run.reuse_map}: {len(m)} points, {len(m.instances)} instances")
+
+
 class CheckCoverage(RoboSegBehaviour):
     """SUCCESS when every target part has at least ``run.coverage_min_points`` labelled map points; otherwise
     FAILURE naming the weakest part (written for the rescan)."""
