@@ -141,7 +141,7 @@ class JobBehaviour(RoboSegBehaviour):
                                  f"{job.progress or 'no progress reported'}")
             self.feedback_message = job.progress or ("queued" if job.state is JobState.PENDING else "working")
             return Status.RUNNING
-        if self.interrupted():
+        if self.interrupted() and job.state is not JobState.DONE:
             return self.fail(f"interrupted: {self.ctx.stop_flag.reason}" +
                              (f" (after: {job.progress})" if job.progress else ""))
         if job.state is JobState.CANCELLED:
@@ -152,9 +152,13 @@ class JobBehaviour(RoboSegBehaviour):
             raise BugInJob(f"{self.name}: {type(job.error).__name__}: {job.error}\n--- worker traceback ---\n"
                            f"{job.traceback}") from job.error
         try:
-            return self.finish(job.result)
+            status = self.finish(job.result)
         except RoboSegError as exc:
             return self.fail(str(exc))
+        if self.interrupted():  # the job ended (e.g. the stopped arm returned): record it, then fail
+            what = self.feedback_message
+            return self.fail(f"interrupted: {self.ctx.stop_flag.reason}" + (f"; {what}" if what else ""))
+        return status
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID and self.job is not None and not self.job.done:

@@ -90,6 +90,9 @@ class NextCandidate(RoboSegBehaviour):
         if prop is None:
             self.set(keys.EXHAUSTED, True)
             return self.fail("no proposal")
+        if self.interrupted():
+            self.set(keys.EXHAUSTED, True)
+            return self.fail(f"not trying more candidates: {self.ctx.stop_flag.reason}")
         run = self.ctx.cfg.run
         rnd = int(self.get(keys.GRASP_ROUND, 1) or 1)
         tried = _attempts_of_round(self.get(keys.ATTEMPTS, []) or [], rnd)

@@ -217,6 +217,7 @@ class ReuseMap(JobBehaviour):
             else:
                 log.warning("reusing %s without its run's result.json: make sure the object has not moved", src)
             m = load_map(src)
+            out.mkdir(parents=True, exist_ok=True)
             for f in src.iterdir():
                 if f.is_file():
                     shutil.copy2(f, out / f.name)
