@@ -171,6 +171,6 @@ def test_plan_for_a_grasp_candidate(planner, model):
                         source="test")
     motion = planner.plan_for_grasp(g, q_start=model.home_q)
     T = model.fk(motion.q_grasp, "tcp")
-    assert np.linalg.norm(T.translation - g.contact_centre) < 1e-4
+    assert np.linalg.norm(T.translation - g.tcp_pose().translation) < 1e-4  # pad centre 18 mm behind the tips
     assert np.allclose(T.rotation[:, 0], closing, atol=1e-4)  # the gripper closes along the grasp's y
     assert np.allclose(T.rotation[:, 2], approach, atol=1e-4)

@@ -192,11 +192,10 @@ class GraspMotionPlanner:
     def plan_for_grasp(self, grasp, *, q_start, opening_m: float | None = None) -> GraspMotion:
         """Plan for a :class:`roboseg.grasping.grasp.Grasp` (x approach, y closing, origin at the fingertips).
 
-        The TCP goes to the middle of the closing region (the pads' centre on the contact line), z along the
-        grasp's approach and the gripper's closing axis (TCP x) along the grasp's closing direction.
+        The TCP goes to ``grasp.tcp_pose()`` (the convention of ``roboseg.grasping.grasp.grasp_to_tcp``: the pad
+        centre behind the fingertips, z along the grasp's approach, x along its closing direction).
         """
-        R = np.column_stack([grasp.closing_axis, np.cross(grasp.approach, grasp.closing_axis), grasp.approach])
-        T = Transform.from_rt(R, grasp.contact_centre, "base", "tcp")
+        T = grasp.tcp_pose(self.checker.gripper.tip_z_m)
         opening = min(float(grasp.width_m if opening_m is None else opening_m), self.checker.gripper.max_opening_m)
         return self.plan(T, opening_m=opening, q_start=q_start, approach=grasp.approach)
 
