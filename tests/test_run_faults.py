@@ -191,9 +191,6 @@ class DropPart(Segmenter):
     def segment(self, image_rgb, prompts):
         return [m for m in self.inner.segment(image_rgb, prompts) if m.label != self.part]
 
-    def __getattr__(self, item):  # anything else the mapper asks the simulated segmenter for
-        return getattr(self.inner, item)
-
 
 def test_target_part_never_segmented_rescans_then_fails_cleanly(tmp_path):
     from roboseg.objects import get_object

@@ -69,7 +69,7 @@ def make_mapper(cfg, prompts: list[str], segmenter: Segmenter):
     """The mapper service (``roboseg.mapping``) over the run's segmenter, voting on ``prompts`` (the part names)."""
     from roboseg.mapping.service import MapperService
 
-    return MapperService(cfg.mapping, segmenter=segmenter, prompts=list(prompts))
+    return MapperService(cfg.mapper, segmenter=segmenter, prompts=list(prompts))
 
 
 def status_dict(mapper) -> dict:
