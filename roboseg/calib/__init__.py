@@ -1,0 +1,1 @@
+"""Calibration self-checks (hand-eye consistency across views)."""
