@@ -29,7 +29,7 @@ pytest.importorskip("roboseg.mapping.service", reason="the mapper service (issue
 
 MUG_TASK = "lift the mug by its handle"
 SEED = 3
-FAST = ["sim.render_scale=0.25", "scan.n_views=6", "scan.fps=10", "scan.speed_scale=0.5",
+FAST = ["sim.render_scale=0.5", "scan.n_views=8", "scan.fps=15", "scan.speed_scale=0.5",
         "perception.discovery.cache_file=null", "run.tick_period_s=0.02", "run.rescan.n_views=3"]
 
 
