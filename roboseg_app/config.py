@@ -16,6 +16,7 @@ from roboseg.config_base import Section
 from roboseg.errors import ConfigError
 from roboseg.grasping.config import GraspConfig
 from roboseg.hardware.config import HardwareConfig
+from roboseg.mapping.config import MapperConfig
 from roboseg.motion.config import MotionConfig
 from roboseg.perception.config import PerceptionConfig
 from roboseg.robot.config import RobotConfig
@@ -40,6 +41,7 @@ class RoboSegConfig(Section):
     motion: MotionConfig = Field(default_factory=MotionConfig)
     hardware: HardwareConfig = Field(default_factory=HardwareConfig)
     run: RunConfig = Field(default_factory=RunConfig)
+    mapper: MapperConfig = Field(default_factory=MapperConfig)
 
 
 def _deep_merge(base: dict, update: dict) -> dict:

@@ -94,7 +94,8 @@ def check_segment_inputs(image_rgb: np.ndarray, prompts: list[str]) -> np.ndarra
 
 # Backend name -> "module:Class". A class is built as Class(cfg.<name>, **kwargs) when the segmenter config has a
 # section of that name, else Class(**kwargs). The simulated segmenter registers itself here (or adds a line).
-SEGMENTER_BACKENDS: dict[str, str] = {"sam3": "roboseg.perception.sam3:Sam3Segmenter"}
+SEGMENTER_BACKENDS: dict[str, str] = {"sam3": "roboseg.perception.sam3:Sam3Segmenter",
+                                      "sim": "roboseg.perception.sim_segmenter:SimSegmenter"}
 
 
 def register_segmenter_backend(name: str, target: str) -> None:

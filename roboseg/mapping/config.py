@@ -1,0 +1,111 @@
+"""Configuration of the online part-level mapper (root section ``mapper``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from roboseg.cell import OBJECT_REGION_CENTRE_XY_M, TABLE_TOP_Z_M
+from roboseg.config_base import Section
+
+PoseSource = Literal["kinematic", "odometry", "fused"]
+
+# Default workspace crop: the object placement region with room for the largest library object.
+_CROP_HALF_XY_M = 0.22
+_CROP_Z_RANGE_M = (TABLE_TOP_Z_M - 0.02, TABLE_TOP_Z_M + 0.40)
+DEFAULT_CROP_BOX_M = (OBJECT_REGION_CENTRE_XY_M[0] - _CROP_HALF_XY_M, OBJECT_REGION_CENTRE_XY_M[0] + _CROP_HALF_XY_M,
+                      OBJECT_REGION_CENTRE_XY_M[1] - _CROP_HALF_XY_M, OBJECT_REGION_CENTRE_XY_M[1] + _CROP_HALF_XY_M,
+                      *_CROP_Z_RANGE_M)
+
+
+class TSDFConfig(Section):
+    """Open3D tensor VoxelBlockGrid TSDF of the geometry stream."""
+
+    voxel_size_m: float = Field(0.003, gt=0.0005, le=0.05, description="TSDF voxel edge [m]")
+    truncation_m: float = Field(0.012, gt=0, description="signed-distance truncation (>= 2 voxels) [m]")
+    block_resolution: int = Field(8, ge=4, le=32, description="voxels per block edge (8: 24 mm blocks at 3 mm) [-]")
+    block_count: int = Field(6000, ge=100, description="initial block capacity of the hash map (grows on demand) [-]")
+    depth_min_m: float = Field(0.15, ge=0, description="closer depth is ignored [m]")
+    depth_max_m: float = Field(1.0, gt=0, description="farther depth is ignored [m]")
+    crop_box_m: tuple[float, float, float, float, float, float] = Field(
+        DEFAULT_CROP_BOX_M, description="workspace box in the base frame (x_min, x_max, y_min, y_max, z_min, z_max): "
+                                        "only blocks inside are integrated and only points inside vote [m]")
+    extract_weight_threshold: float = Field(3.0, gt=0, description="min integrated weight of exported surface "
+                                                                    "voxels (about: frames that saw them) [-]")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.truncation_m < 2 * self.voxel_size_m:
+            raise ValueError(f"truncation_m ({self.truncation_m}) must be at least 2 voxels "
+                             f"({2 * self.voxel_size_m})")
+        if self.depth_max_m <= self.depth_min_m:
+            raise ValueError(f"depth_max_m ({self.depth_max_m}) must exceed depth_min_m ({self.depth_min_m})")
+        b = self.crop_box_m
+        if not (b[0] < b[1] and b[2] < b[3] and b[4] < b[5]):
+            raise ValueError(f"crop_box_m {b} must be (x_min < x_max, y_min < y_max, z_min < z_max)")
+        return self
+
+
+class OdometryConfig(Section):
+    """RGB-D odometry of the geometry stream (pose sources ``odometry`` and ``fused``)."""
+
+    scale: float = Field(0.5, gt=0.05, le=1.0, description="image scale the odometry runs at (0.5: 320x240) [-]")
+    iterations: tuple[int, ...] = Field((6, 4, 2), min_length=1, max_length=4,
+                                        description="Gauss-Newton iterations per pyramid level, coarse to fine (the "
+                                                    "finest level is the odometry image itself) [-]")
+    method: Literal["hybrid", "point_to_plane", "intensity"] = Field(
+        "hybrid", description="Open3D odometry loss (hybrid = depth + intensity)")
+    reference_interval: int = Field(1, ge=1, description="frames between reference-frame updates [-]")
+    depth_outlier_m: float = Field(0.02, gt=0, description="depth association threshold [m]")
+    depth_huber_m: float = Field(0.01, gt=0, description="Huber delta of the depth residual [m]")
+    intensity_huber: float = Field(0.1, gt=0, description="Huber delta of the intensity residual [0..1 intensity]")
+    min_fitness: float = Field(0.3, ge=0, le=1, description="min share of associated pixels to trust a result [-]")
+    max_correction_m: float = Field(0.01, gt=0, description="fused: reject a pose that differs from the kinematic "
+                                                            "prior by more than this translation [m]")
+    max_correction_deg: float = Field(2.0, gt=0, description="fused: ... or by more than this rotation [deg]")
+    anchor_gain: float = Field(0.05, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
+                                                             "difference removed per frame, bounding drift [-]")
+
+
+class KeyframeConfig(Section):
+    """When the semantic stream runs: every ``interval_frames`` frames, or sooner after enough motion."""
+
+    interval_frames: int = Field(10, ge=1, description="tau: frames between keyframes [-]")
+    motion_translation_m: float = Field(0.05, gt=0, description="camera travel that forces a keyframe [m]")
+    motion_rotation_deg: float = Field(15.0, gt=0, description="camera rotation that forces a keyframe [deg]")
+    queue_size: int = Field(3, ge=1, description="keyframes waiting for the segmenter; the oldest is dropped [-]")
+
+
+class VotingConfig(Section):
+    """Top-K voxel voting (see ``roboseg.mapping.voting`` for the exact rules)."""
+
+    top_k: int = Field(3, ge=1, le=8, description="(instance, count) slots per voxel; 1 = last label wins [-]")
+    min_overlap: float = Field(0.2, gt=0, le=1, description="share of a mask's voxels an existing same-part "
+                                                            "instance must win to absorb the mask [-]")
+    min_mask_pixels: int = Field(30, ge=1, description="smaller masks are ignored [px]")
+    min_score: float = Field(0.3, ge=0, le=1, description="masks with a lower segmenter score are ignored [-]")
+    pixel_stride: int = Field(2, ge=1, description="vote with every n-th mask pixel per axis (voxels stay covered "
+                                                   "when a voxel spans several pixels) [px]")
+    background_votes: bool = Field(True, description="valid pixels outside every mask vote 'background', so "
+                                                     "mask bleed onto other surfaces is outvoted")
+    min_instance_voxels: int = Field(30, ge=0, description="instances winning fewer voxels are dropped at export [-]")
+    neighbour_lookup: bool = Field(True, description="export: a point whose voxel has no votes takes the label "
+                                                     "of its best-voted 26-neighbour")
+
+
+class MapperConfig(Section):
+    """The online part-level mapper: geometry stream, semantic stream, voting, service limits."""
+
+    pose_source: PoseSource = Field("kinematic", description="camera pose of the geometry stream: 'kinematic' "
+                                                             "(FK x hand-eye), 'odometry', or 'fused'")
+    tsdf: TSDFConfig = Field(default_factory=TSDFConfig)
+    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
+    keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig)
+    voting: VotingConfig = Field(default_factory=VotingConfig)
+    frame_queue_size: int = Field(90, ge=1, description="frames waiting for the geometry stream; beyond, the "
+                                                        "oldest is dropped and counted [-]")
+    min_valid_depth_fraction: float = Field(0.01, ge=0, le=1, description="frames with less valid depth are "
+                                                                          "skipped [-]")
+    stop_timeout_s: float = Field(2.0, gt=0, description="stop() waits at most this long for each stream [s]")
+    table_margin_m: float = Field(0.004, ge=0, description="points this close above the table top are table [m]")

@@ -1,0 +1,519 @@
+"""The mapper service: a geometry stream (every frame -> TSDF) and a semantic stream (keyframes -> voxel votes).
+
+Both streams share one coordinate frame (the robot base) and run concurrently in two threads of one process;
+``submit(frame)`` never blocks and the geometry stream never waits for the semantic one:
+
+- **Geometry thread.** Validates each frame, estimates its pose (:mod:`roboseg.mapping.odometry`), fuses it into
+  the TSDF (:mod:`roboseg.mapping.tsdf`) and picks keyframes (every ``tau`` frames, or sooner after enough camera
+  motion). Keyframes go into a bounded queue; when it is full the *oldest* queued keyframe is dropped and counted.
+- **Semantic thread.** Runs the segmenter on the keyframe's colour image with the part names as prompts,
+  back-projects each mask's valid pixels with the keyframe's depth and estimated pose, and votes
+  (:mod:`roboseg.mapping.voting`).
+
+Threads, not processes, by measurement: Open3D's integration and odometry and numpy's voting kernels release the
+GIL, and a thread shares the keyframe images and the vote table without copies; on the 2-core machine the
+geometry stream's per-frame cost was the same with the semantic thread busy as without it (see
+``benchmarks/mapper.py``). Bad input (empty or all-invalid depth, frames out of order, a segmenter exception, a
+mask of the wrong size) is logged, counted and skipped. A bug in a stream stops the service: its traceback is kept
+in ``status().last_error`` and re-raised as :class:`MapperError` by ``submit``, ``flush`` and ``snapshot``.
+``stop()`` returns within ``stop_timeout_s`` per stream even if the segmenter hangs (the threads are daemons).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+
+import numpy as np
+
+from roboseg.camera.frame import RGBDFrame
+from roboseg.cell import TABLE_TOP_Z_M
+from roboseg.errors import MapperError
+from roboseg.geometry.transforms import Transform, rotation_angle
+from roboseg.mapping.config import MapperConfig
+from roboseg.mapping.io import InstanceInfo, MapData
+from roboseg.mapping.odometry import PoseTracker
+from roboseg.mapping.tsdf import TSDFVolume, depth_to_u16
+from roboseg.mapping.voting import VoxelVotes
+from roboseg.perception.segmenter import PartMask, Segmenter
+from roboseg.perception.sim_segmenter import ground_truth
+
+log = logging.getLogger(__name__)
+
+_POLL_S = 0.05  # how often idle threads re-check the stop flag
+
+
+@dataclass
+class Keyframe:
+    """A frame chosen for segmentation, with the pose the geometry stream fused it with."""
+
+    frame: RGBDFrame
+    T_base_cam: Transform
+    number: int
+
+
+@dataclass
+class MapperStatus:
+    """Counters of the service (a snapshot; ``to_dict`` gives plain JSON types)."""
+
+    running: bool = False
+    failed: bool = False
+    pose_source: str = "kinematic"
+    frames_submitted: int = 0
+    frames_fused: int = 0
+    frames_dropped: int = 0
+    frames_skipped: int = 0
+    frames_queued: int = 0
+    keyframes_selected: int = 0
+    keyframes_done: int = 0
+    keyframes_queued: int = 0
+    keyframes_dropped: int = 0
+    keyframes_failed: int = 0
+    masks_voted: int = 0
+    masks_skipped: int = 0
+    odometry_accepted: int = 0
+    odometry_rejected: int = 0
+    odometry_failed: int = 0
+    instances: int = 0
+    voxels_voted: int = 0
+    tsdf_blocks: int = 0
+    mean_pose_ms: float = 0.0
+    mean_integration_ms: float = 0.0
+    mean_segment_ms: float = 0.0
+    mean_voting_ms: float = 0.0
+    last_warning: str | None = None
+    last_error: str | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class _Mean:
+    __slots__ = ("n", "total")
+
+    def __init__(self):
+        self.n, self.total = 0, 0.0
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        self.total += v
+
+    @property
+    def value(self) -> float:
+        return self.total / self.n if self.n else 0.0
+
+
+class MapperService:
+    """Online part-level mapping of a scan. ``start()``, ``submit(frame)`` ..., ``flush()``, ``snapshot()``, ``stop()``.
+
+    cfg: the ``mapper`` config section. segmenter: any :class:`Segmenter` (the simulated one reads the keyframe's
+    ground-truth labels through :func:`roboseg.perception.sim_segmenter.ground_truth`). prompts: part names.
+    """
+
+    def __init__(self, cfg: MapperConfig | None = None, *, segmenter: Segmenter, prompts: list[str]):
+        self.cfg = cfg or MapperConfig()
+        if not prompts or any(not isinstance(p, str) or not p.strip() for p in prompts):
+            raise ValueError(f"the mapper needs a non-empty list of part names as prompts, got {prompts!r}")
+        self.prompts = list(dict.fromkeys(prompts))
+        self.segmenter = segmenter
+        self.tsdf = TSDFVolume(self.cfg.tsdf)
+        v = self.cfg.voting
+        self.votes = VoxelVotes(self.cfg.tsdf.voxel_size_m, v.top_k, v.min_overlap)
+        self.tracker = PoseTracker(self.cfg.pose_source, self.cfg.odometry, self.cfg.tsdf.crop_box_m,
+                                   self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m)
+        self._frames: collections.deque[RGBDFrame] = collections.deque()
+        self._keyframes: collections.deque[Keyframe] = collections.deque()
+        self._cv = threading.Condition()
+        self._tsdf_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._geometry_busy = False
+        self._semantic_busy = False
+        self._crash: tuple[str, BaseException, str] | None = None
+        self._st = MapperStatus(pose_source=self.cfg.pose_source)
+        self._pose_ms, self._integ_ms, self._seg_ms, self._vote_ms = _Mean(), _Mean(), _Mean(), _Mean()
+        self._last_time: float | None = None
+        self._last_index: int | None = None
+        self._intrinsics = None
+        self._last_kf_pose: Transform | None = None
+        self._since_kf = 0
+        self._started = False
+        self.keyframe_poses: list[tuple[int, Transform]] = []
+        self.pose_log: list[tuple[int, str, Transform]] = []
+        if getattr(segmenter, "simulated", False):
+            log.info("mapper: segmenter %r is a SIMULATED stand-in (ground-truth labels through a noise model)",
+                     getattr(segmenter, "name", type(segmenter).__name__))
+
+    # --- lifecycle ------------------------------------------------------------------------------------------
+    def start(self) -> "MapperService":
+        if self._started:
+            raise MapperError("the mapper service was already started (make a new one per scan)")
+        self._started = True
+        self._st.running = True
+        self._threads = [threading.Thread(target=self._run, args=("geometry", self._geometry_loop),
+                                          name="mapper-geometry", daemon=True),
+                         threading.Thread(target=self._run, args=("semantic", self._semantic_loop),
+                                          name="mapper-semantic", daemon=True)]
+        for t in self._threads:
+            t.start()
+        log.info("mapper started: pose source %s, %.1f mm voxels, keyframe every %d frames, top-%d votes",
+                 self.cfg.pose_source, self.cfg.tsdf.voxel_size_m * 1e3, self.cfg.keyframes.interval_frames,
+                 self.cfg.voting.top_k)
+        return self
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+    def submit(self, frame: RGBDFrame, *, block: bool = False) -> None:
+        """Queue a frame for the geometry stream. Live use (``block=False``) never waits: when the queue is full
+        the oldest queued frame is dropped and counted. ``block=True`` (offline replay) waits for room instead."""
+        self._raise_if_failed()
+        if not self._started or self._stop.is_set():
+            raise MapperError("submit() on a mapper that is not running: call start() first (and not after stop())")
+        with self._cv:
+            while block and len(self._frames) >= self.cfg.frame_queue_size and not self._stop.is_set():
+                self._cv.wait(_POLL_S)
+                self._raise_if_failed()
+            self._st.frames_submitted += 1
+            if len(self._frames) >= self.cfg.frame_queue_size:
+                self._frames.popleft()
+                self._st.frames_dropped += 1
+                self._warn(f"geometry stream behind: dropped the oldest queued frame "
+                           f"({self._st.frames_dropped} so far)", level=logging.DEBUG)
+            self._frames.append(frame)
+            self._cv.notify_all()
+
+    def feed(self, camera, *, realtime: bool = False, max_frames: int | None = None) -> int:
+        """Submit every frame a :class:`roboseg.interfaces.camera.Camera` yields (a live camera or a
+        ``RecordedCamera``); ``realtime`` paces a recording by its timestamps. Returns the number submitted."""
+        n = 0
+        t0_wall = t0_stamp = None
+        for frame in camera.frames():
+            if realtime:
+                if t0_wall is None:
+                    t0_wall, t0_stamp = time.perf_counter(), frame.timestamp
+                delay = (frame.timestamp - t0_stamp) - (time.perf_counter() - t0_wall)
+                if delay > 0:
+                    time.sleep(delay)
+            self.submit(frame)
+            n += 1
+            if max_frames is not None and n >= max_frames:
+                break
+        return n
+
+    def flush(self, timeout: float | None = None) -> bool:
+        """Wait until every queued frame is fused and every queued keyframe voted. True if drained in time."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cv:
+            while True:
+                self._raise_if_failed()
+                idle = (not self._frames and not self._keyframes and not self._geometry_busy
+                        and not self._semantic_busy)
+                if idle:
+                    return True
+                if not any(t.is_alive() for t in self._threads):
+                    return False
+                remaining = None if deadline is None else deadline - time.monotonic()
+                if remaining is not None and remaining <= 0:
+                    return False
+                self._cv.wait(_POLL_S if remaining is None else min(remaining, _POLL_S))
+
+    def stop(self, timeout: float | None = None) -> MapperStatus:
+        """Stop both streams now (queued frames/keyframes are discarded: call ``flush`` first to keep them).
+
+        Returns within ``timeout`` (default ``stop_timeout_s``) per stream even if the segmenter is stuck.
+        Never raises for a stream crash: read ``status().last_error`` (or call :meth:`raise_if_failed`).
+        """
+        timeout = self.cfg.stop_timeout_s if timeout is None else timeout
+        self._stop.set()
+        with self._cv:
+            self._cv.notify_all()
+        for t in self._threads:
+            t.join(timeout)
+            if t.is_alive():
+                self._warn(f"{t.name} did not stop within {timeout:.1f} s (left running as a daemon thread; "
+                           f"a segmenter call that never returns?)")
+        with self._cv:
+            dropped_frames, dropped_kf = len(self._frames), len(self._keyframes)
+            self._frames.clear()
+            self._keyframes.clear()
+            self._st.frames_dropped += dropped_frames
+            self._st.keyframes_dropped += dropped_kf
+            self._st.running = False
+        if dropped_frames or dropped_kf:
+            log.info("mapper stopped with %d frames and %d keyframes unprocessed", dropped_frames, dropped_kf)
+        return self.status()
+
+    def status(self) -> MapperStatus:
+        with self._cv:
+            st = dataclasses.replace(self._st)
+            st.frames_queued = len(self._frames)
+            st.keyframes_queued = len(self._keyframes)
+        st.odometry_accepted = self.tracker.accepted
+        st.odometry_rejected = self.tracker.rejected
+        st.odometry_failed = self.tracker.failed
+        st.instances = len(self.votes.instances)
+        st.voxels_voted = len(self.votes)
+        st.tsdf_blocks = self.tsdf.num_blocks
+        st.mean_pose_ms = self._pose_ms.value
+        st.mean_integration_ms = self._integ_ms.value
+        st.mean_segment_ms = self._seg_ms.value
+        st.mean_voting_ms = self._vote_ms.value
+        if self._crash is not None:
+            st.failed = True
+            st.last_error = f"{self._crash[0]} stream crashed: {self._crash[1]!r}\n{self._crash[2]}"
+        return st
+
+    def raise_if_failed(self) -> None:
+        """Raise :class:`MapperError` with the traceback if a stream crashed."""
+        self._raise_if_failed()
+
+    def _raise_if_failed(self) -> None:
+        if self._crash is not None:
+            stream, exc, tb = self._crash
+            raise MapperError(f"the mapper's {stream} stream crashed: {exc!r}\n{tb}") from exc
+
+    def _warn(self, message: str, level: int = logging.WARNING) -> None:
+        log.log(level, "mapper: %s", message)
+        self._st.last_warning = message
+
+    def _run(self, stream: str, loop) -> None:
+        try:
+            loop()
+        except BaseException as exc:  # a bug: keep the traceback for the caller, stop the other stream
+            tb = traceback.format_exc()
+            log.error("mapper %s stream crashed:\n%s", stream, tb)
+            self._crash = (stream, exc, tb)
+            self._stop.set()
+        finally:
+            with self._cv:
+                if stream == "geometry":
+                    self._geometry_busy = False
+                else:
+                    self._semantic_busy = False
+                self._cv.notify_all()
+
+    # --- geometry stream --------------------------------------------------------------------------------------
+    def _geometry_loop(self) -> None:
+        while not self._stop.is_set():
+            with self._cv:
+                while not self._frames and not self._stop.is_set():
+                    self._cv.wait(_POLL_S)
+                if self._stop.is_set():
+                    return
+                frame = self._frames.popleft()
+                self._geometry_busy = True
+            try:
+                self._process_frame(frame)
+            finally:
+                with self._cv:
+                    self._geometry_busy = False
+                    self._cv.notify_all()
+
+    def _check_frame(self, frame: RGBDFrame) -> str | None:
+        """Why a frame cannot be fused, or None."""
+        if not isinstance(frame, RGBDFrame):
+            return f"not an RGBDFrame ({type(frame).__name__})"
+        if self._intrinsics is not None and frame.intrinsics != self._intrinsics:
+            return (f"intrinsics changed mid-scan ({frame.intrinsics.width}x{frame.intrinsics.height} after "
+                    f"{self._intrinsics.width}x{self._intrinsics.height})")
+        if self._last_time is not None and frame.timestamp <= self._last_time:
+            return (f"out of order (timestamp {frame.timestamp:.3f} s after {self._last_time:.3f} s, "
+                    f"index {frame.index} after {self._last_index})")
+        if not np.all(np.isfinite(frame.T_base_cam.matrix)):
+            return "its camera pose is not finite"
+        d = frame.depth
+        valid = np.count_nonzero(np.isfinite(d) & (d >= self.cfg.tsdf.depth_min_m) & (d <= self.cfg.tsdf.depth_max_m))
+        if valid < self.cfg.min_valid_depth_fraction * d.size:
+            return (f"only {valid} of {d.size} depth pixels are valid within "
+                    f"[{self.cfg.tsdf.depth_min_m}, {self.cfg.tsdf.depth_max_m}] m (empty or all-invalid depth)")
+        return None
+
+    def _process_frame(self, frame: RGBDFrame) -> None:
+        problem = self._check_frame(frame)
+        if problem is not None:
+            with self._cv:
+                self._st.frames_skipped += 1
+            self._warn(f"skipped frame {getattr(frame, 'index', '?')}: {problem}")
+            return
+        self._intrinsics = frame.intrinsics
+        self._last_time, self._last_index = frame.timestamp, frame.index
+        t0 = time.perf_counter()
+        est = self.tracker.update(frame)
+        t1 = time.perf_counter()
+        depth = depth_to_u16(frame.depth, self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m)
+        with self._tsdf_lock:
+            self.tsdf.integrate(depth, frame.colour, frame.intrinsics, est.T_base_cam)
+        t2 = time.perf_counter()
+        self._pose_ms.add((t1 - t0) * 1e3)
+        self._integ_ms.add((t2 - t1) * 1e3)
+        self.pose_log.append((frame.index, est.status, est.T_base_cam))
+        with self._cv:
+            self._st.frames_fused += 1
+        self._maybe_keyframe(frame, est.T_base_cam)
+
+    def _maybe_keyframe(self, frame: RGBDFrame, T: Transform) -> None:
+        kc = self.cfg.keyframes
+        self._since_kf += 1
+        due = self._last_kf_pose is None or self._since_kf >= kc.interval_frames
+        if not due:
+            dt, dr = self._last_kf_pose.distance(T)
+            due = dt >= kc.motion_translation_m or dr >= np.radians(kc.motion_rotation_deg)
+        if not due:
+            return
+        self._since_kf = 0
+        self._last_kf_pose = T
+        with self._cv:
+            self._st.keyframes_selected += 1
+            kf = Keyframe(frame, T, self._st.keyframes_selected - 1)
+            if len(self._keyframes) >= kc.queue_size:
+                old = self._keyframes.popleft()
+                self._st.keyframes_dropped += 1
+                log.debug("semantic stream behind: dropped keyframe %d (frame %d)", old.number, old.frame.index)
+            self._keyframes.append(kf)
+            self._cv.notify_all()
+
+    # --- semantic stream --------------------------------------------------------------------------------------
+    def _semantic_loop(self) -> None:
+        while not self._stop.is_set():
+            with self._cv:
+                while not self._keyframes and not self._stop.is_set():
+                    self._cv.wait(_POLL_S)
+                if self._stop.is_set():
+                    return
+                kf = self._keyframes.popleft()
+                self._semantic_busy = True
+            try:
+                self._process_keyframe(kf)
+            finally:
+                with self._cv:
+                    self._semantic_busy = False
+                    self._cv.notify_all()
+
+    def _segment(self, kf: Keyframe) -> list[PartMask] | None:
+        t0 = time.perf_counter()
+        try:
+            seg_frame = getattr(self.segmenter, "segment_frame", None)
+            if seg_frame is not None:
+                masks = seg_frame(kf.frame, list(self.prompts))
+            else:
+                with ground_truth(kf.frame.labels):
+                    masks = self.segmenter.segment(kf.frame.colour, list(self.prompts))
+        except Exception as exc:  # a failing model is bad input to the map, not a crash of the service
+            with self._cv:
+                self._st.keyframes_failed += 1
+            self._warn(f"segmenter failed on keyframe {kf.number} (frame {kf.frame.index}): {exc!r}; skipped")
+            return None
+        self._seg_ms.add((time.perf_counter() - t0) * 1e3)
+        return list(masks or [])
+
+    def _process_keyframe(self, kf: Keyframe) -> None:
+        masks = self._segment(kf)
+        if masks is None or self._stop.is_set():
+            return
+        t0 = time.perf_counter()
+        voted, skipped = self._vote(kf, masks)
+        self._vote_ms.add((time.perf_counter() - t0) * 1e3)
+        self.keyframe_poses.append((kf.frame.index, kf.T_base_cam))
+        with self._cv:
+            self._st.keyframes_done += 1
+            self._st.masks_voted += voted
+            self._st.masks_skipped += skipped
+
+    def _keyframe_points(self, kf: Keyframe) -> tuple[np.ndarray, np.ndarray, int]:
+        """Base-frame points (h', w', 3) of the stride-subsampled pixel grid and their validity (h', w')."""
+        s = self.cfg.voting.pixel_stride
+        intr = kf.frame.intrinsics
+        d = np.nan_to_num(kf.frame.depth[::s, ::s], nan=0.0, posinf=0.0)
+        rows = np.arange(0, intr.height, s, dtype=np.float64)
+        cols = np.arange(0, intr.width, s, dtype=np.float64)
+        x = (cols[None, :] - intr.cx) / intr.fx * d
+        y = (rows[:, None] - intr.cy) / intr.fy * d
+        p_cam = np.stack([x, y, d.astype(np.float64)], axis=-1)
+        p = p_cam @ kf.T_base_cam.rotation.T + kf.T_base_cam.translation
+        t = self.cfg.tsdf
+        valid = (d >= t.depth_min_m) & (d <= t.depth_max_m)
+        valid &= np.all((p >= self.tsdf.crop_lo) & (p <= self.tsdf.crop_hi), axis=-1)
+        return p, valid, s
+
+    def _vote(self, kf: Keyframe, masks: list[PartMask]) -> tuple[int, int]:
+        vc = self.cfg.voting
+        h, w = kf.frame.depth.shape
+        p, valid, s = self._keyframe_points(kf)
+        entries: list[tuple[str, np.ndarray]] = []
+        covered = np.zeros((h, w), bool)
+        skipped = 0
+        for m in masks:
+            mask = np.asarray(getattr(m, "mask", None))
+            problem = None
+            if mask.shape != (h, w):
+                problem = f"mask of size {mask.shape} for a {(h, w)} image"
+            elif m.label not in self.prompts:
+                problem = f"label {m.label!r} is not one of the prompts {self.prompts}"
+            if problem is not None:
+                skipped += 1
+                self._warn(f"keyframe {kf.number}: skipped a mask: {problem}")
+                continue
+            mask = mask.astype(bool, copy=False)
+            covered |= mask
+            if float(m.score) < vc.min_score:  # a weak detection: neither a part vote nor background
+                skipped += 1
+                continue
+            if np.count_nonzero(mask) < vc.min_mask_pixels:
+                skipped += 1
+                continue
+            sel = mask[::s, ::s] & valid
+            if not sel.any():
+                skipped += 1
+                continue
+            entries.append((m.label, self.votes.voxel_keys(p[sel])))
+        background = None
+        if vc.background_votes:
+            sel = valid & ~covered[::s, ::s]
+            if sel.any():
+                background = self.votes.voxel_keys(p[sel])
+        if entries or background is not None:
+            self.votes.vote_masks(entries, background, keyframe=kf.number)
+        return len(entries), skipped
+
+    # --- output -------------------------------------------------------------------------------------------------
+    def snapshot(self) -> MapData:
+        """The map as it stands: TSDF surface points (base frame) with colours, instance ids and the instance table.
+
+        Safe while the streams run (the geometry stream pauses for the extraction).
+        """
+        self._raise_if_failed()
+        with self._tsdf_lock:
+            pts, col = self.tsdf.extract()
+        return build_map(pts, col, self.votes, self.cfg, meta={"status": self.status().to_dict()})
+
+
+def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: MapperConfig,
+              meta: dict | None = None) -> MapData:
+    """Label TSDF surface points with the vote winners; instances winning too few voxels are dropped."""
+    vc = cfg.voting
+    dropped = votes.small_instances(vc.min_instance_voxels) if vc.min_instance_voxels > 0 else set()
+    ids = votes.label_points(points, neighbour_lookup=vc.neighbour_lookup, exclude=dropped)
+    voxels = votes.voxel_counts(dropped)
+    instances = {i: InstanceInfo(i, inst.part, inst.votes, voxels.get(i, 0))
+                 for i, inst in votes.instances.items() if i not in dropped}
+    present = set(np.unique(ids).tolist()) - {-1}
+    missing = present - set(instances)
+    if missing:  # cannot happen unless the exclusion and the look-up disagree; never export unknown ids
+        ids = np.where(np.isin(ids, list(missing)), -1, ids).astype(np.int32)
+    if dropped:
+        log.info("map: dropped %d instance(s) winning fewer than %d voxels: %s", len(dropped),
+                 vc.min_instance_voxels, sorted(dropped))
+    m = dict(meta or {})
+    m.update({"pose_source": cfg.pose_source, "voxel_size_m": cfg.tsdf.voxel_size_m, "top_k": vc.top_k,
+              "dropped_instances": sorted(dropped), "table_top_z_m": TABLE_TOP_Z_M})
+    return MapData(points, colours, ids, instances, m)
