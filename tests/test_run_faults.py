@@ -77,6 +77,21 @@ def test_mug_run_succeeds_end_to_end(mug_run):
     assert r["timings_s"]["scan"] > 0 and r["timings_s"]["execution"] > 0
 
 
+def test_report_page_shows_every_picture_of_the_run(mug_run):
+    import re
+
+    out, r = mug_run
+    page = (out / "report.html").read_text()
+    assert "SUCCESS: the object was lifted by the requested part" in page
+    srcs = re.findall(r'src="([^"]+)"', page)
+    for expected in ("first_frame.png", "map/labelled_cloud.png", "grasps.png", "tree_final.svg"):
+        assert expected in srcs, expected
+    assert any(s.startswith("keyframes/kf_") for s in srcs)
+    for s in srcs:
+        assert (out / s).exists() and (out / s).stat().st_size > 1000, s
+    assert "was not produced" not in page
+
+
 class GarbageVLM(PartDiscoverer):
     """A discoverer whose model answers prose instead of JSON, every time."""
 

@@ -187,6 +187,8 @@ h1{font-size:22px;margin:0 0 4px} h2{font-size:17px;border-bottom:1px solid #ddd
 table{border-collapse:collapse;font-size:13px;margin:6px 0} td,th{border:1px solid #ddd;padding:3px 7px;text-align:left}
 th{background:#f4f4f4} .kv td:first-child{font-weight:bold;background:#fafafa;width:190px}
 .grid{display:flex;flex-wrap:wrap;gap:10px} .grid img{max-width:255px;border:1px solid #ccc}
+img.view{width:320px;image-rendering:pixelated;border:1px solid #ccc}
+.scroll{overflow-x:auto;border:1px solid #ccc} .scroll img{max-width:none;height:560px}
 img.wide{max-width:100%;border:1px solid #ccc} .ok{color:#2e7d32;font-weight:bold} .bad{color:#c62828;font-weight:bold}
 .bar{background:#7aa6d8;height:12px;display:inline-block} .chip{display:inline-block;padding:1px 8px;border-radius:10px;
 margin:2px;font-size:13px;color:#fff} .muted{color:#777;font-size:12px} code{background:#f4f4f4;padding:0 3px}
@@ -251,7 +253,7 @@ def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> st
              "".join(f"<tr><td>{_e(k)}</td><td>{_e(v)}</td></tr>" for k, v in rows) + "</table>")
     # first view
     h.append("<h2>1. First view and discovered parts</h2><div class='grid' style='align-items:flex-start'>")
-    h.append(_img(out / "first_frame.png", out, "", "first frame"))
+    h.append(_img(out / "first_frame.png", out, "view", "first frame"))
     chips = "".join(f"<span class='chip' style='background:rgb{colours.get(p, (120, 120, 120))}'>{_e(p)}</span>"
                     for p in disc.get("parts", []))
     h.append(f"<div><p>object: <b>{_e(disc.get('object', '-'))}</b> (by {_e(disc.get('backend', '-'))}"
@@ -329,7 +331,7 @@ def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> st
     h.append("<h2>6. Task tree, last tick</h2><p class='muted'>green succeeded, red failed, yellow running, white "
              "never ticked. Step through every tick with <code>roboseg tree replay "
              f"{_e(out)}</code>.</p>")
-    h.append(_img(out / "tree_final.svg", out))
+    h.append("<div class='scroll'>" + _img(out / "tree_final.svg", out, "", "tree, last tick") + "</div>")
     files = [f for f in ("result.json", "config.yaml", "log.txt", "ticks.jsonl", "tree.svg", "grasps.json",
                          "grasp_stats.json", "map/cloud.ply", "map/instances.json", "map/instance_cloud.ply")
              if (out / f).exists()]
