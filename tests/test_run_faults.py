@@ -25,7 +25,6 @@ from roboseg_app.config import load_config
 from trees.render import Replay
 
 pytestmark = pytest.mark.slow
-pytest.importorskip("roboseg.mapping.service", reason="the mapper service (issue 3) has not landed yet")
 
 MUG_TASK = "lift the mug by its handle"
 SEED = 3

@@ -164,6 +164,12 @@ def write_run_artefacts(ctx, data: dict, result: dict) -> Path:
         if kf_files:
             ctx.add_artefact("keyframes", out / KEYFRAME_DIR)
     if m is not None:
+        try:  # the mapper's own picture (colour per instance) next to its files
+            from roboseg.mapping.export import PICTURE_FILE, render_map_picture
+
+            ctx.add_artefact("map_picture", render_map_picture(m, out / "map" / PICTURE_FILE))
+        except Exception:  # noqa: BLE001
+            log.exception("map picture failed")
         try:
             ctx.add_artefact("labelled_cloud", draw_labelled_cloud(
                 out / CLOUD_PICTURE, m, part_colours(parts or m.part_names()),
