@@ -143,9 +143,16 @@ def execute_run(cfg, request, out_dir: str | Path, *, backend_overrides: dict | 
 
         if isinstance(exc, RoboSegError) and ctx is None:
             raise  # bad input before anything ran: the command prints it
-        status = "failure" if isinstance(exc, RoboSegError) else "crashed"
-        error_text = f"{type(exc).__name__}: {exc}"
-        log.error("run %s: %s\n%s", status, error_text, traceback.format_exc())
+        if isinstance(exc, RoboSegError):  # a world failure outside the tick (connecting the cell)
+            status = "failure"
+            where = "preflight (connecting the cell)" if runner is not None and runner.ticks == 0 else "run"
+            error_text = f"{where}: {exc}"
+            log.error("run failed: %s", error_text)
+            log.debug("%s", traceback.format_exc())
+        else:
+            status = "crashed"
+            error_text = f"{type(exc).__name__}: {exc}"
+            log.error("run crashed: %s\n%s", error_text, traceback.format_exc())
         if status == "crashed":
             _finalise(ctx, out, tick_log, runner, status, error_text)
             flog.close()
