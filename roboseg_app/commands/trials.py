@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import sys
@@ -125,8 +126,15 @@ def _series(args) -> int:
                                  judge_parts=[c.target])
             tcfg = cfg.model_copy(update={"seed": t.seed})
             t0 = time.perf_counter()
-            result = execute_run(tcfg, request, run_dir, progress_stream=False if args.quiet else None,
-                                 quiet_console=args.verbose == 0)
+            try:
+                result = execute_run(tcfg, request, run_dir, progress_stream=False if args.quiet else None,
+                                     quiet_console=args.verbose == 0)
+            except Exception as exc:  # noqa: BLE001 - a bug in one trial is recorded; the series goes on
+                log.exception("trial %s crashed", t.key)
+                saved = run_dir / "result.json"
+                result = json.loads(saved.read_text()) if saved.exists() else {
+                    "status": "crashed", "failure_reason": f"{type(exc).__name__}: {exc}"}
+                result["status"] = "crashed"
             dt = time.perf_counter() - t0
             print(f"trial result: {summary_line(result)} ({dt:.0f} s)", flush=True)
             if result.get("status") == "interrupted":

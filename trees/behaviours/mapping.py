@@ -274,9 +274,8 @@ class StopMapper(JobBehaviour):
         mapper = ctx.mapper
 
         def work(job):
-            st = rt.status_dict(mapper)
-            mapper.stop()
-            return st
+            st = mapper.stop()
+            return st.to_dict() if hasattr(st, "to_dict") else rt.status_dict(mapper)
         return work
 
     def finish(self, st) -> Status:
