@@ -90,6 +90,10 @@ class VotingConfig(Section):
     background_votes: bool = Field(True, description="valid pixels outside every mask vote 'background', so "
                                                      "mask bleed onto other surfaces is outvoted")
     min_instance_voxels: int = Field(30, ge=0, description="instances winning fewer voxels are dropped at export [-]")
+    min_instance_fraction: float = Field(0.2, ge=0, le=1, description="instances winning fewer voxels than this "
+                                                                      "share of the largest instance of the same "
+                                                                      "part are dropped at export (leftovers of "
+                                                                      "confusions) [-]")
     neighbour_lookup: bool = Field(True, description="export: a point whose voxel has no votes takes the label "
                                                      "of its best-voted 26-neighbour")
 

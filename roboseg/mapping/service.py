@@ -72,6 +72,7 @@ class MapperStatus:
     keyframes_selected: int = 0
     keyframes_done: int = 0
     keyframes_queued: int = 0
+    keyframes_in_flight: int = 0
     keyframes_dropped: int = 0
     keyframes_failed: int = 0
     masks_voted: int = 0
@@ -258,6 +259,7 @@ class MapperService:
             st = dataclasses.replace(self._st)
             st.frames_queued = len(self._frames)
             st.keyframes_queued = len(self._keyframes)
+            st.keyframes_in_flight = int(self._semantic_busy)
         st.odometry_accepted = self.tracker.accepted
         st.odometry_rejected = self.tracker.rejected
         st.odometry_failed = self.tracker.failed
@@ -418,7 +420,11 @@ class MapperService:
 
     def _process_keyframe(self, kf: Keyframe) -> None:
         masks = self._segment(kf)
-        if masks is None or self._stop.is_set():
+        if masks is None:
+            return
+        if self._stop.is_set():  # stopped while the segmenter ran: the keyframe is abandoned
+            with self._cv:
+                self._st.keyframes_dropped += 1
             return
         t0 = time.perf_counter()
         voted, skipped = self._vote(kf, masks)
@@ -501,7 +507,7 @@ def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: M
               meta: dict | None = None) -> MapData:
     """Label TSDF surface points with the vote winners; instances winning too few voxels are dropped."""
     vc = cfg.voting
-    dropped = votes.small_instances(vc.min_instance_voxels) if vc.min_instance_voxels > 0 else set()
+    dropped = votes.small_instances(vc.min_instance_voxels, vc.min_instance_fraction)
     ids = votes.label_points(points, neighbour_lookup=vc.neighbour_lookup, exclude=dropped)
     voxels = votes.voxel_counts(dropped)
     instances = {i: InstanceInfo(i, inst.part, inst.votes, voxels.get(i, 0))
@@ -511,8 +517,9 @@ def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: M
     if missing:  # cannot happen unless the exclusion and the look-up disagree; never export unknown ids
         ids = np.where(np.isin(ids, list(missing)), -1, ids).astype(np.int32)
     if dropped:
-        log.info("map: dropped %d instance(s) winning fewer than %d voxels: %s", len(dropped),
-                 vc.min_instance_voxels, sorted(dropped))
+        log.info("map: dropped %d instance(s) winning fewer than %d voxels or %.0f%% of their part's largest "
+                 "instance: %s", len(dropped), vc.min_instance_voxels, 100 * vc.min_instance_fraction,
+                 sorted(dropped))
     m = dict(meta or {})
     m.update({"pose_source": cfg.pose_source, "voxel_size_m": cfg.tsdf.voxel_size_m, "top_k": vc.top_k,
               "dropped_instances": sorted(dropped), "table_top_z_m": TABLE_TOP_Z_M})

@@ -355,13 +355,20 @@ class VoxelVotes:
         tally = np.bincount(win, minlength=self._next_id) if len(win) else np.zeros(self._next_id, np.int64)
         return {i: int(tally[i]) for i in self.instances}
 
-    def small_instances(self, min_voxels: int) -> set[int]:
-        """Instances winning fewer than ``min_voxels`` voxels (dropped at export); iterated until stable, since
-        dropping one can hand its voxels to another."""
+    def small_instances(self, min_voxels: int, min_fraction: float = 0.0) -> set[int]:
+        """Instances winning fewer than ``min_voxels`` voxels, or fewer than ``min_fraction`` of the voxels of the
+        largest instance of the same part (dropped at export). Iterated until stable, since dropping one can hand
+        its voxels to another."""
         dropped: set[int] = set()
         while True:
             counts = self.voxel_counts(dropped)
-            new = {i for i, c in counts.items() if c < min_voxels and i not in dropped}
+            largest: dict[str, int] = {}
+            for i, c in counts.items():
+                if i not in dropped:
+                    part = self.instances[i].part
+                    largest[part] = max(largest.get(part, 0), c)
+            new = {i for i, c in counts.items() if i not in dropped
+                   and (c < min_voxels or c < min_fraction * largest[self.instances[i].part])}
             if not new:
                 return dropped
             dropped |= new
