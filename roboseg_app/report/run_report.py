@@ -51,23 +51,27 @@ def mask_overlay(image: np.ndarray, masks, colours: dict[str, tuple[int, int, in
         if sel.shape != img.shape[:2] or not sel.any():
             continue
         contours, _ = cv2.findContours(sel, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        cv2.drawContours(img, contours, -1, colours.get(m.label, (255, 255, 255)), 1)
+        lw = max(1, int(round(img.shape[1] / 320)))
+        cv2.drawContours(img, contours, -1, (255, 255, 255), lw + 2)  # a white rim keeps the outline visible
+        cv2.drawContours(img, contours, -1, colours.get(m.label, (255, 255, 255)), lw)
     h, w = img.shape[:2]
     scale = max(1, int(round(320 / w)))  # small renders are enlarged so the legend stays legible
     if scale > 1:
         img = cv2.resize(img, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
         w = w * scale
-    row = 20
+    f = w / 320.0  # legend text scales with the image, so it reads the same in the report's thumbnails
+    row, font, thick = int(round(22 * f)), 0.45 * f, max(1, int(round(f)))
     labels = list(colours)
-    panel = np.full((row * (len(labels) + 1), w, 3), 255, dtype=np.uint8)
-    cv2.putText(panel, title, (6, row - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    panel = np.full((row * (len(labels) + 1) + int(4 * f), w, 3), 255, dtype=np.uint8)
+    cv2.putText(panel, title, (int(6 * f), row - int(6 * f)), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), thick,
+                cv2.LINE_AA)
     for i, name in enumerate(labels):
         y0 = row * (i + 1)
         n = sum(int(np.count_nonzero(m.mask)) for m in masks if m.label == name)
         k = sum(1 for m in masks if m.label == name)
-        cv2.rectangle(panel, (6, y0 + 4), (18, y0 + 16), colours[name], -1)
-        cv2.putText(panel, f"{name}: {k} mask(s), {n} px", (24, y0 + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
-                    (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.rectangle(panel, (int(6 * f), y0 + int(4 * f)), (int(20 * f), y0 + int(18 * f)), colours[name], -1)
+        cv2.putText(panel, f"{name}: {k} mask(s), {n} px", (int(26 * f), y0 + int(16 * f)),
+                    cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), thick, cv2.LINE_AA)
     return np.vstack([img, panel])
 
 
@@ -128,10 +132,71 @@ def draw_labelled_cloud(path: Path, m, colours: dict[str, tuple[int, int, int]],
     return path
 
 
+GRASP_PICTURE_TARGET = 20   # target-part candidates drawn
+GRASP_PICTURE_OTHER = 15    # candidates on other parts / no part drawn
+
+
+def draw_grasp_candidates(path: Path, m, proposal, selected: int | None, colours: dict[str, tuple[int, int, int]],
+                          finger_depth_m: float, title: str) -> Path:
+    """The object's cloud in part colours with gripper glyphs: target-part candidates (best first) in their part's
+    colour, other candidates thin (grey when on no known part), the selected one thick black; two views."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from roboseg.grasping.render import gripper_glyph
+
+    near = object_region(m)
+    pts, names = m.points[near], m.part_of(m.instance_ids[near])
+    if len(pts) > CLOUD_PICTURE_POINTS:
+        sel = np.random.default_rng(0).choice(len(pts), CLOUD_PICTURE_POINTS, replace=False)
+        pts, names = pts[sel], names[sel]
+    rgb = np.array([colours.get(n, UNLABELLED_RGB) if n else UNLABELLED_RGB for n in names], float) / 255.0
+    ranked = [i for i in proposal.ranked[:GRASP_PICTURE_TARGET]]
+    others = [i for i in range(len(proposal.candidates)) if i not in set(proposal.ranked)][:GRASP_PICTURE_OTHER]
+    fig = Figure(figsize=(10, 4.8))
+    FigureCanvasAgg(fig)
+    lo, hi = (pts.min(axis=0), pts.max(axis=0)) if len(pts) else (np.zeros(3), np.ones(3) * 0.1)
+    mid, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.03) * 1.25
+    for k, (elev, azim, label) in enumerate(((30, -60, "front-left"), (70, 30, "from above"))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=0.8, c=rgb.reshape(-1, 3), alpha=0.35, depthshade=False,
+                       linewidths=0)
+        for i in others + ranked + ([selected] if selected is not None else []):
+            g = proposal.candidates[i]
+            line = gripper_glyph(g, finger_depth_m)
+            if i == selected:
+                colour, lw = "black", 3.2
+            else:
+                colour = np.array(colours.get(g.part, (140, 140, 140)) if g.part else (150, 150, 150)) / 255.0
+                lw = 1.3 if i in ranked else 0.6
+            ax.plot(line[:, 0], line[:, 1], line[:, 2], color=colour, linewidth=lw)
+        ax.set_xlim(mid[0] - half, mid[0] + half)
+        ax.set_ylim(mid[1] - half, mid[1] + half)
+        ax.set_zlim(max(mid[2] - half, -0.01), max(mid[2] - half, -0.01) + 2 * half)
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("x [m]", fontsize=7)
+        ax.set_ylabel("y [m]", fontsize=7)
+        ax.set_zlabel("z [m]", fontsize=7)
+        ax.tick_params(labelsize=6)
+    ax0 = fig.axes[0]
+    handles = [ax0.plot([], [], color=np.array(c) / 255.0, lw=2, label=f"candidate on {n}")[0]
+               for n, c in colours.items()]
+    handles.append(ax0.plot([], [], color=(0.6, 0.6, 0.6), lw=2, label="candidate on no known part")[0])
+    if selected is not None:
+        handles.append(ax0.plot([], [], color="black", lw=3.2, label="selected (executed)")[0])
+    fig.legend(handles=handles, loc="lower center", ncol=min(4, len(handles)), fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    return path
+
+
 # --- artefacts --------------------------------------------------------------------------------------------------
 def write_run_artefacts(ctx, data: dict, result: dict) -> Path:
     """Grasp files and pictures, keyframe overlays, the labelled cloud picture and ``report.html``."""
-    from roboseg.runtime.grasping import GRASP_PICTURE_FILE, draw_grasp_picture, write_grasps
+    from roboseg.runtime.grasping import GRASP_PICTURE_FILE, write_grasps
     from roboseg.sim.snapshot import write_rgb_png
 
     out = ctx.run_dir
@@ -148,9 +213,9 @@ def write_run_artefacts(ctx, data: dict, result: dict) -> Path:
                      f"{result.get('target_parts')}; selected: "
                      f"{prop.candidates[selected].part if selected is not None else 'none'}")
             try:
-                near = m.subset(object_region(m))
-                ctx.add_artefact("grasps_picture", draw_grasp_picture(out / GRASP_PICTURE_FILE, near, prop,
-                                                                      selected, ctx.cfg.grasp, title))
+                ctx.add_artefact("grasps_picture", draw_grasp_candidates(
+                    out / GRASP_PICTURE_FILE, m, prop, selected, part_colours(parts or m.part_names()),
+                    ctx.cfg.grasp.gripper.finger_depth_m, title))
             except Exception:  # noqa: BLE001
                 log.exception("grasp picture failed")
     kf_files = []
@@ -192,7 +257,7 @@ h1{font-size:22px;margin:0 0 4px} h2{font-size:17px;border-bottom:1px solid #ddd
 .sim{background:#eef3fb;border:1px solid #8aa6d6;padding:6px 10px;border-radius:4px;font-size:13px}
 table{border-collapse:collapse;font-size:13px;margin:6px 0} td,th{border:1px solid #ddd;padding:3px 7px;text-align:left}
 th{background:#f4f4f4} .kv td:first-child{font-weight:bold;background:#fafafa;width:190px}
-.grid{display:flex;flex-wrap:wrap;gap:10px} .grid img{max-width:255px;border:1px solid #ccc}
+.grid{display:flex;flex-wrap:wrap;gap:10px} .grid img{max-width:340px;border:1px solid #ccc}
 img.view{width:320px;image-rendering:pixelated;border:1px solid #ccc}
 .scroll{overflow-x:auto;border:1px solid #ccc} .scroll img{max-width:none;height:560px}
 img.wide{max-width:100%;border:1px solid #ccc} .ok{color:#2e7d32;font-weight:bold} .bad{color:#c62828;font-weight:bold}
@@ -217,6 +282,16 @@ def _img(src: Path | str, out: Path, cls: str = "wide", alt: str = "") -> str:
     if not (out / rel).exists():
         return f'<p class="muted">({_e(rel)} was not produced)</p>'
     return f'<img class="{cls}" src="{_e(rel.as_posix())}" alt="{_e(alt or rel.name)}">'
+
+
+def _touched(touched: dict, result: dict) -> str:
+    """{'left': [1], 'right': [1]} -> 'left: mug handle; right: mug handle' (library part names from the twin)."""
+    names = (result.get("ground_truth") or {}).get("parts") or []
+    side = []
+    for k in ("left", "right"):
+        idx = touched.get(k) or []
+        side.append(f"{k}: " + (", ".join(names[i] if 0 <= i < len(names) else str(i) for i in idx) or "nothing"))
+    return "; ".join(side)
 
 
 def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> str:
@@ -297,8 +372,17 @@ def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> st
                          for s in scans) + "</table>")
     ms = result.get("mapper_status") or {}
     if ms:
-        h.append("<p class='muted'>mapper: " + _e(", ".join(f"{k} {v}" for k, v in ms.items()
-                                                           if not isinstance(v, (dict, list)))) + "</p>")
+        shown = [("pose source", ms.get("pose_source")),
+                 ("frames fused / dropped / skipped", f"{ms.get('frames_fused')} / {ms.get('frames_dropped')} / "
+                                                      f"{ms.get('frames_skipped')}"),
+                 ("keyframes voted / dropped / failed", f"{ms.get('keyframes_done')} / {ms.get('keyframes_dropped')}"
+                                                        f" / {ms.get('keyframes_failed')}"),
+                 ("mean integration / segmenter / voting", f"{ms.get('mean_integration_ms', 0):.0f} / "
+                                                           f"{ms.get('mean_segment_ms', 0):.0f} / "
+                                                           f"{ms.get('mean_voting_ms', 0):.0f} ms"),
+                 ("last warning", ms.get("last_warning") or "none")]
+        h.append("<table class='kv'>" + "".join(f"<tr><td>mapper: {_e(k)}</td><td>{_e(v)}</td></tr>"
+                                                for k, v in shown) + "</table>")
     # grasps
     h.append("<h2>4. Grasp candidates and attempts</h2>")
     h.append(_img(out / "grasps.png", out))
@@ -323,7 +407,8 @@ def render_html(result: dict, data: dict, kf_files: list[Path], out: Path) -> st
         h.append(f"<p>lift check: {_e(v.get('reason'))}" +
                  (f"; object rose {1000 * rise:.0f} mm of {1000 * (v.get('lift_height_m') or 0):.0f} mm"
                   if rise is not None else "") +
-                 (f"; fingers touched parts {_e(v.get('touched_parts'))}" if v.get("touched_parts") else "") +
+                 (f"; fingers touched: {_e(_touched(v.get('touched_parts'), result))}" if v.get("touched_parts")
+                  else "") +
                  "</p>")
     # timings
     t = dict(result.get("timings_s") or {})
