@@ -3,9 +3,10 @@
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
-OUT ?= out/demo
 OBJECT ?= mug
+TASK ?= lift the mug by its handle
 SEED ?= 0
+OUT ?= out/run-$(OBJECT)-$(SEED)
 
 .PHONY: setup run test bench clean
 
@@ -15,8 +16,11 @@ $(VENV)/.installed: pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
 	touch $@
 
+# The main job: one full simulated task run (discover, scan + map, grasp by the task's part, verify) into $(OUT);
+# an earlier run folder of this target at $(OUT) is replaced.
 run: setup
-	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/roboseg sim scan --object $(OBJECT) --seed $(SEED) --out $(OUT)
+	@if [ -f "$(OUT)/result.json" ]; then rm -rf "$(OUT)"; fi
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/roboseg run --object $(OBJECT) --task "$(TASK)" --seed $(SEED) --out $(OUT)
 
 test: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q tests

@@ -209,7 +209,7 @@ class DropPart(Segmenter):
 def test_target_part_never_segmented_rescans_then_fails_cleanly(tmp_path):
     from roboseg.objects import get_object
 
-    cfg = fast_cfg("run.max_coverage_rescans=2")
+    cfg = fast_cfg("run.max_coverage_rescans=2", "scan.n_views=6")
     inner = default_segmenter_factory(cfg, get_object("mug"), SEED)
     r = execute_run(cfg, request(), tmp_path / "run", progress_stream=False,
                     backend_overrides={"segmenter_factory": lambda: DropPart(inner(), "mug handle")})
