@@ -242,3 +242,31 @@ def test_text_tree_marks_statuses():
     st = {nodes[0]["id"]: ("RUNNING", "")}
     text = text_tree(nodes, st)
     assert text.splitlines()[0].startswith("[*]") and "[ ]" in text
+
+
+def test_odometry_pose_source_gets_a_kinematic_fallback_branch():
+    cfg = load_config("sim", overrides=["mapper.pose_source=fused"])
+    n = names(build_task_tree(cfg))
+    assert n.index("map: fused poses, else kinematic") < n.index("odometry tracked?") < \
+        n.index("scan and map (kinematic poses)") < n.index("start mapper (kinematic)")
+    assert "odometry tracked?" not in names(build_task_tree(load_config("sim")))  # kinematic: nothing to fall from
+
+
+@pytest.mark.parametrize("accepted, rejected, failed, ok", [(90, 5, 5, True), (30, 50, 20, False), (0, 0, 0, True)])
+def test_pose_tracking_check_judges_the_share_of_bad_odometry(accepted, rejected, failed, ok):
+    from trees.behaviours.mapping import CheckPoseTracking
+
+    ctx = _Ctx()
+    try:
+        py_trees.blackboard.Blackboard.clear()
+        w = py_trees.blackboard.Client(name="w")
+        w.register_key(key=keys.MAPPER_STATUS, access=py_trees.common.Access.WRITE)
+        w.set(keys.MAPPER_STATUS, {"odometry_accepted": accepted, "odometry_rejected": rejected,
+                                   "odometry_failed": failed})
+        b = CheckPoseTracking("odometry tracked?", ctx)
+        b.tick_once()
+        assert (b.status == Status.SUCCESS) is ok, b.feedback_message
+        if not ok:
+            assert "70 %" in b.feedback_message and "run.max_odometry_bad_share" in b.feedback_message
+    finally:
+        ctx.worker.shutdown(2)

@@ -9,6 +9,7 @@
     │       ├── discover parts: first view -> [ retry(VLM) | fallback parts ]
     │       ├── resolve task
     │       ├── scan and map: start mapper -> scan -> drain -> export
+    │       │       (odometry / fused poses: [ that -> odometry tracked? | the same with kinematic poses ])
     │       ├── target parts covered: [ coverage | retry(rescan weak part -> drain -> export -> coverage) ]
     │       └── grasp the target part: [ round 1 | rescan once -> round 2 ]
     │               round: [ propose (grasp.proposer) | propose (fallback) ] -> retry-until-exhausted(
@@ -30,8 +31,8 @@ from py_trees.decorators import FailureIsSuccess, Retry
 from trees import keys
 from trees.behaviours.grasping import (ExecuteGrasp, NextCandidate, PlanGraspMotion, ProposeGrasps, Retreat,
                                        ReturnHome, VerifyLift)
-from trees.behaviours.mapping import (CheckCoverage, DrainMapper, ExportMap, RescanWeakPart, ReuseMap, ScanObject,
-                                      StartMapper, StopMapper)
+from trees.behaviours.mapping import (CheckCoverage, CheckPoseTracking, DrainMapper, ExportMap, RescanWeakPart,
+                                      ReuseMap, ScanObject, StartMapper, StopMapper)
 from trees.behaviours.perception import CaptureFirstView, DiscoverParts, FallbackParts, ResolveTask
 from trees.behaviours.preflight import Preflight
 from trees.behaviours.report import Report, TaskOutcome
@@ -93,10 +94,21 @@ def build_task_tree(cfg, ctx=None) -> py_trees.behaviour.Behaviour:
     reuse = run.reuse_map is not None
     if reuse:  # a debugging run on an earlier run's map: nothing to extend, so no rescans
         scan = ReuseMap("reuse map", ctx)
-    else:
+    elif cfg.mapper.pose_source == "kinematic":
         scan = Sequence("scan and map", memory=True, children=[
             StartMapper("start mapper", ctx), ScanObject("scan object", ctx), DrainMapper("drain mapper", ctx),
             ExportMap("export map", ctx)])
+    else:  # odometry / fused poses, and kinematic poses when the odometry does not track
+        src = cfg.mapper.pose_source
+        scan = Selector(f"map: {src} poses, else kinematic", memory=True, children=[
+            Sequence(f"scan and map ({src} poses)", memory=True, children=[
+                StartMapper("start mapper", ctx), ScanObject("scan object", ctx), DrainMapper("drain mapper", ctx),
+                ExportMap("export map", ctx), CheckPoseTracking("odometry tracked?", ctx)]),
+            Sequence("scan and map (kinematic poses)", memory=True, children=[
+                StartMapper("start mapper (kinematic)", ctx, pose_source="kinematic"),
+                ScanObject("scan object (kinematic)", ctx), DrainMapper("drain mapper (kinematic)", ctx),
+                ExportMap("export map (kinematic)", ctx)]),
+        ])
     coverage_children = [CheckCoverage("coverage of target parts", ctx)]
     if run.max_coverage_rescans > 0 and not reuse:
         coverage_children.append(Retry(

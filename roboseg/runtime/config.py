@@ -55,6 +55,10 @@ class RunConfig(Section):
                                                             "grasping; fewer -> rescan around it [-]")
     max_coverage_rescans: int = Field(2, ge=0, description="rescans for a weakly covered target part [-]")
     rescan: RescanConfig = Field(default_factory=RescanConfig)
+    max_odometry_bad_share: float = Field(
+        0.5, gt=0.0, le=1.0, description="with an odometry or fused pose source: when more than this share of "
+                                         "frames had their odometry rejected or failed, the tree scans again with "
+                                         "kinematic poses [-]")
     proposer_fallback: str | None = Field("antipodal", description="proposer used when grasp.proposer fails "
                                                                    "(null = none)")
     max_plan_attempts: int = Field(15, ge=1, description="target candidates whose motion planning is tried, per "

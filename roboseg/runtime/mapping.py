@@ -65,11 +65,20 @@ class KeyframeRecorder(Segmenter):
         self.inner.close()
 
 
-def make_mapper(cfg, prompts: list[str], segmenter: Segmenter):
-    """The mapper service (``roboseg.mapping``) over the run's segmenter, voting on ``prompts`` (the part names)."""
+def make_mapper(cfg, prompts: list[str], segmenter: Segmenter, *, pose_source: str | None = None):
+    """The mapper service (``roboseg.mapping``) over the run's segmenter, voting on ``prompts`` (the part names);
+    ``pose_source`` overrides ``mapper.pose_source`` (the tree's fallback to kinematic poses)."""
     from roboseg.mapping.service import MapperService
 
-    return MapperService(cfg.mapper, segmenter=segmenter, prompts=list(prompts))
+    mcfg = cfg.mapper if pose_source is None else cfg.mapper.model_copy(update={"pose_source": pose_source})
+    return MapperService(mcfg, segmenter=segmenter, prompts=list(prompts))
+
+
+def odometry_bad_share(status: dict) -> float | None:
+    """Share of frames whose odometry was rejected (fused gate) or failed; None when odometry did not run."""
+    ok, bad = int(status.get("odometry_accepted", 0)), int(status.get("odometry_rejected", 0)) + \
+        int(status.get("odometry_failed", 0))
+    return None if ok + bad == 0 else bad / (ok + bad)
 
 
 def status_dict(mapper) -> dict:

@@ -21,7 +21,10 @@ RESCAN_PLANNING_STREAM = 13
 
 
 class StartMapper(JobBehaviour):
-    """Load the segmenter and start the mapper service with the discovered parts as its vocabulary."""
+    """Load the segmenter and start the mapper service with the discovered parts as its vocabulary.
+
+    pose_source: None = ``mapper.pose_source``; ``kinematic`` for the fallback branch, which first stops (and
+    discards) the service of the failed branch and scans again with fresh maps."""
 
     READS = (keys.PARTS,)
     WRITES = (keys.MAPPER_STATUS,)
@@ -29,16 +32,24 @@ class StartMapper(JobBehaviour):
     WORKER = "compute"
     SUMMARY = "segmenter + TSDF/voting service, parts as prompts"
 
+    def __init__(self, name: str, ctx=None, pose_source: str | None = None):
+        super().__init__(name, ctx)
+        self.pose_source = pose_source
+
     def start(self):
         ctx = self.ctx
         parts = list(self.get(keys.PARTS))
-        if ctx.mapper is not None:  # a second round reuses the running service
+        old = ctx.mapper
+        if old is not None and self.pose_source is None:  # a second round reuses the running service
             return self.succeed("mapper already running")
 
         def work(job):
+            if old is not None:
+                job.report("stopping the previous mapper")
+                old.stop()
             job.report(f"loading the {ctx.cfg.perception.segmenter.backend} segmenter")
             seg = rt.KeyframeRecorder(ctx.backends.make_segmenter())
-            mapper = rt.make_mapper(ctx.cfg, parts, seg)
+            mapper = rt.make_mapper(ctx.cfg, parts, seg, pose_source=self.pose_source)
             mapper.start()
             return seg, mapper
         return work
@@ -48,7 +59,8 @@ class StartMapper(JobBehaviour):
         self.ctx.keyframes, self.ctx.mapper = seg, mapper
         self.set(keys.MAPPER_STATUS, rt.status_dict(mapper))
         sim = " (simulated stand-in)" if seg.simulated else ""
-        return self.succeed(f"{seg.name} segmenter{sim}, prompts {self.get(keys.PARTS)}")
+        poses = self.pose_source or self.ctx.cfg.mapper.pose_source
+        return self.succeed(f"{seg.name} segmenter{sim}, prompts {self.get(keys.PARTS)}, {poses} poses")
 
 
 class ScanObject(JobBehaviour):
@@ -229,6 +241,28 @@ class ReuseMap(JobBehaviour):
         self.set(keys.MAP_VERSION, int(self.get(keys.MAP_VERSION, 0) or 0) + 1)
         self.ctx.add_artefact("map", self.ctx.run_dir / MAP_DIR)
         return self.succeed(f"reused {self.ctx.cfg.run.reuse_map}: {len(m)} points, {len(m.instances)} instances")
+
+
+class CheckPoseTracking(RoboSegBehaviour):
+    """With odometry (or fused) poses: FAILURE when more than ``run.max_odometry_bad_share`` of the frames had
+    their odometry rejected or failed, so the tree falls back to a scan with kinematic poses."""
+
+    READS = (keys.MAPPER_STATUS,)
+    WRITES = ()
+    STAGE = "mapping"
+    SUMMARY = "odometry accepted on enough frames?"
+
+    def update(self) -> Status:
+        st = self.get(keys.MAPPER_STATUS) or {}
+        share = rt.odometry_bad_share(st)
+        bound = self.ctx.cfg.run.max_odometry_bad_share
+        if share is None:
+            return self.succeed("no odometry ran")
+        msg = (f"odometry rejected or failed on {100 * share:.0f} % of the frames ({st.get('odometry_rejected', 0)} "
+               f"rejected, {st.get('odometry_failed', 0)} failed, {st.get('odometry_accepted', 0)} accepted)")
+        if share > bound:
+            return self.fail(f"{msg}: more than {100 * bound:.0f} % (run.max_odometry_bad_share)")
+        return self.succeed(msg)
 
 
 class CheckCoverage(RoboSegBehaviour):
