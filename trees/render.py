@@ -18,7 +18,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import py_trees
-from py_trees.common import Status
 
 STRUCTURE, TICK, END = "structure", "tick", "end"
 STATUS_NAMES = ("SUCCESS", "FAILURE", "RUNNING", "INVALID")
@@ -277,7 +276,3 @@ class Replay:
             if any(rec["nodes"].get(i, ["INVALID"])[0] == status for i in ids):
                 return rec["tick"]
         return None
-
-
-def status_enum(name: str) -> Status:
-    return Status(name)

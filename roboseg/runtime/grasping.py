@@ -158,14 +158,6 @@ def write_grasps(out_dir: Path, proposal: Proposal, selected: int | None, attemp
     return paths
 
 
-def draw_grasp_picture(path: Path, m: MapData, proposal: Proposal, selected: int | None, grasp_cfg,
-                       title: str) -> Path:
-    from roboseg.grasping.render import draw_grasps
-
-    return draw_grasps(path, m.points, proposal.candidates, colours=m.colours, selected=selected,
-                       top_k=grasp_cfg.picture_top_k, gripper=grasp_cfg.gripper, title=title)
-
-
 def _json_default(o):
     if isinstance(o, np.generic):
         return o.item()

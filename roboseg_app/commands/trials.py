@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import shutil
@@ -183,15 +184,9 @@ def register(sub) -> None:
     p = sub.add_parser("trials", help="a trial series from a plan (or `trials report DIR`: its tables and chart)",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("plan", metavar="PLAN.yaml", help="trial plan (or the word 'report' followed by DIR)")
-    p.add_argument("rest", nargs="*", help=argparse_suppress())
+    p.add_argument("rest", nargs="*", help=argparse.SUPPRESS)
     p.add_argument("--out", metavar="DIR", help="folder for results.jsonl, plan.yaml, runs/ and the tables")
     p.add_argument("--unattended", action="store_true", help="no prompts (the twin resets itself between trials)")
     p.add_argument("--resume", action="store_true", help="continue a series: run only the trials without a result")
     p.add_argument("--quiet", action="store_true", help="one line per trial instead of per-stage progress")
     p.set_defaults(handler=_main)
-
-
-def argparse_suppress():
-    import argparse
-
-    return argparse.SUPPRESS
