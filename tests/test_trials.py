@@ -131,3 +131,30 @@ def test_killed_series_resumes_without_losing_or_repeating_a_trial(tmp_path):
     for f in ("summary.md", "summary.csv", "summary.png", "plan.yaml"):
         assert (out / f).exists()
     assert main(["trials", "report", str(out)]) == 0
+
+
+def test_operator_can_retry_skip_and_quit_between_trials(tmp_path, monkeypatch, capsys):
+    plan = write_plan(tmp_path / "plan.yaml", [
+        {"object": "mug", "task": "polish the spaceship", "target": "mug handle", "repeats": 3}])
+    out = tmp_path / "attended"
+    answers = iter(["", "r",    # trial 1: run it, then discard the result and retry
+                    "", "",     # trial 1 again: run, keep
+                    "s",        # trial 2: skip (recorded as skipped)
+                    "q"])       # trial 3: quit before running it
+    prompts = []
+
+    def operator(prompt=""):
+        prompts.append(prompt)
+        return next(answers)
+
+    monkeypatch.setattr("builtins.input", operator)
+    monkeypatch.setattr("sys.stdin.isatty", lambda: True)
+    code = main(["trials", str(plan), "--out", str(out), "--quiet", "--set", "sim.render_scale=0.25",
+                 "--set", "perception.discovery.cache_file=null"])
+    assert code == 3  # trials left: resume later
+    assert any("twin resets itself" in p for p in prompts) and any("keep this result" in p for p in prompts)
+    recs = read_results(out / "results.jsonl")
+    assert [(r["repeat"], r["status"]) for r in recs] == [(0, "failure"), (1, "skipped")]
+    assert (out / "runs" / "c00_r00_mug.discarded-1" / "result.json").exists()  # the retried attempt is kept aside
+    assert (out / "runs" / "c00_r00_mug" / "result.json").exists()
+    assert "1 trial(s) left: continue with --resume" in capsys.readouterr().out
