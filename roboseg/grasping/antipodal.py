@@ -6,23 +6,31 @@ Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
 2. Contact seeds: one random point per ``seed_spacing_m`` cell, so small parts (handles) get seeds as well as
    large ones; at most ``max_seeds``, topped up with random points on small objects (seeded generator: the result
    is deterministic for a seed).
-3. Contact pairs: march from each seed along +n and -n; the first surface met (KD-tree nearest point within a
+3. Contact axes: march from each seed along +n and -n; the first surface met (KD-tree nearest point within a
    voxel of the ray) is the opposite contact q if both normals lie in the friction cone about the axis p->q and
-   the gripper can open that wide. Thin parts (blades, rims) also get a candidate across their local centroid.
+   the gripper can open that wide ("pair"); the last surface met within reach, past a gap, gives a grasp that
+   clamps everything in between ("outer": both arms of a loop handle). Thin parts (blades, rims) also get a
+   candidate across their local centroid ("thin") and edge to edge ("edge"). Seeds on tilted flanks (hexagonal or
+   chamfered handles, cones) get a level axis clamped at the object's extremes along it ("level"). Level axes too
+   low for a top-down grasp over the table are also tried higher up the same flanks ("+lift").
 4. Frames: for every contact axis, ``approach_directions`` approach directions around it (the first one as close
    to top-down as the axis allows) and each of ``insertion_depths_m`` (fingertips that far past the contact line).
 5. Rejection: the space each finger goes into must be free, not the inside of a solid (from there, some ray must
-   leave the cloud's bounding box without crossing the dilated occupied voxels); fingers (open by
-   ``finger_clearance_m`` beyond the contacts), palm and wrist, covered by spheres, must keep clear of the cloud
-   (looked up in its Euclidean distance field); no gripper box may go below the table.
+   leave the cloud's bounding box without crossing the dilated occupied voxels); no gripper box may go below the
+   table; both fingers need contacts (at least ``contact_overlap_m`` behind the fingertips); then, for those frames
+   only, the palm and wrist (snug spheres looked up in the cloud's Euclidean distance field) and the fingers (an
+   exact box test, as the motion planner's collision checker does it) must keep ``collision_margin_m`` from the
+   cloud outside the closing region.
 6. Score in [0, 1] = weighted antipodality (share of the points at both fingers whose normals lie in the friction
-   cone), contact support (such points at both fingers), clearance (gap around the fingers) and gravity-torque
-   resistance (the closing axis should cross, not follow, the torque the weight exerts about an off-centre grasp).
+   cone), contact support (such points at both fingers) and clearance (gap around the fingers), times the torque
+   term: a clamped bar that lies along the axis of the torque the object's weight exerts about an off-centre grasp
+   rolls between flat pads (a pot held by the middle of its side handle tips away), one across it does not.
 7. Greedy pose NMS (translation and rotation radius; a grasp turned half a turn about its approach is the same
-   grasp) and the top N, best first.
+   grasp), refilled with a smaller radius when fewer than ``min_candidates`` survive, and the top N, best first.
 
 Known limits: on a single-sided (partial) view of a solid the unseen inside looks free, so thin-part candidates can
-sit there; full scans (the mapper's) do not have this problem. Nothing beyond the table and the cloud is known.
+sit there, and surfaces the scan never saw (the underside of an arch handle) cannot be avoided; full scans (the
+mapper's) have fewer such holes. Nothing beyond the table and the cloud is known.
 """
 
 from __future__ import annotations
@@ -56,15 +64,21 @@ MIN_CONTACT_WIDTH_M = 0.002
 MIN_FINGER_GAP_M = 0.002
 # Gripper boxes are covered by spheres about this far apart (fingers / palm and wrist) [m]; the distance field
 # of the cloud then checks them cheaply.
-FINGER_SPHERE_SPACING_M = 0.012
-BODY_SPHERE_SPACING_M = 0.04
+FINGER_SPHERE_SPACING_M = 0.010
+PALM_SPHERE_SPACING_M = 0.02
+WRIST_SPHERE_SPACING_M = 0.03
 # Free-space test: occupancy-grid dilation (cells) and escape directions (unit vectors, both signs of these).
 ESCAPE_DILATION_CELLS = 1
 _ESCAPE_AXES = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], float)
 ESCAPE_DIRECTIONS = np.concatenate([_ESCAPE_AXES, -_ESCAPE_AXES]) / np.linalg.norm(
     np.concatenate([_ESCAPE_AXES, -_ESCAPE_AXES]), axis=1, keepdims=True)
+ESCAPE_DIRECTIONS = ESCAPE_DIRECTIONS[np.argsort(-ESCAPE_DIRECTIONS[:, 2], kind="stable")]  # upwards first
 # Expected contact support: this fraction of a fully sampled finger pad counts as full support.
 SUPPORT_REFERENCE_FRACTION = 0.25
+# Lifted contact lines clear the table by this much more than the minimum [m].
+LIFT_SLACK_M = 0.0005
+# Axis kinds are short strings ("pair", "outer", "thin", "edge", "level", with "+lift" for lifted copies).
+KIND_DTYPE = "<U16"
 # Chunk size (pairs) of the vectorised per-candidate neighbourhoods, to bound memory.
 PAIR_CHUNK = 2_000_000
 
@@ -85,33 +99,39 @@ def _ball_pairs(tree: cKDTree, centres: np.ndarray, radii: np.ndarray) -> tuple[
     return np.repeat(np.arange(len(centres)), counts), idx
 
 
-def _cover_box(centre, half, spacing: float) -> tuple[np.ndarray, float]:
-    """Sphere centres (n, 3) and one radius whose union covers the box (centre, half-extents) [m]."""
+def _cover_box(centre, half, spacing: float, snug: bool = False) -> tuple[np.ndarray, float]:
+    """Sphere centres (n, 3) and one radius covering the box (centre, half-extents) [m], one sphere per sub-box of
+    about ``spacing``. The radius is the sub-box half-diagonal (the union contains the box), or with ``snug`` the
+    half-diagonal of its two smaller sides (faces bulge less; the sub-box corners are left out)."""
     half = np.asarray(half, dtype=np.float64)
     n = np.maximum(1, np.round(2.0 * half / spacing)).astype(int)
     axes = [np.linspace(-h + h / k, h - h / k, k) for h, k in zip(half, n)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3) + np.asarray(centre)
-    return grid, float(np.linalg.norm(half / n))
+    sub = half / n
+    return grid, float(np.linalg.norm(np.sort(sub)[:2]) if snug else np.linalg.norm(sub))
 
 
 def _gripper_spheres(g) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Gripper collision spheres in (u from the fingertips along the approach, y, z) [m].
 
-    Fingers: y is a multiple of the finger mid-plane offset (+1 / -1), set per candidate from its opening.
-    Palm and wrist: absolute y. Returns finger centres (F, 3), radii (F,), body centres (B, 3), radii (B,).
+    Fingers: on the finger mid-plane, y = +1 / -1 (scaled by the mid-plane offset per candidate); the exact box
+    test (``AntipodalProposer._fingers_clear``) has the last word on them. Palm and wrist: absolute y, snug spheres
+    (a bulging cover would reject grasps whose palm passes close to the object, as beside a pot's side handle).
+    Returns finger centres (F, 3), radii (F,), body centres (B, 3), radii (B,).
     """
-    f, fr = _cover_box((-g.finger_depth_m / 2, 0.0, 0.0),
-                       (g.finger_depth_m / 2, g.finger_thickness_m / 2, g.finger_height_m / 2),
+    f, fr = _cover_box((-g.finger_depth_m / 2, 0.0, 0.0), (g.finger_depth_m / 2, 0.0, g.finger_height_m / 2),
                        FINGER_SPHERE_SPACING_M)
+    fr = float(np.hypot(fr, g.finger_thickness_m / 2))
     f = np.concatenate([f + [0, 1, 0], f + [0, -1, 0]])  # y = 0 +/- 1 (scaled by the mid-plane offset)
     palm, pr = _cover_box((-g.finger_depth_m - g.palm_depth_m / 2, 0.0, 0.0),
-                          (g.palm_depth_m / 2, g.palm_width_m / 2, g.palm_height_m / 2), BODY_SPHERE_SPACING_M)
+                          (g.palm_depth_m / 2, g.palm_width_m / 2, g.palm_height_m / 2), PALM_SPHERE_SPACING_M,
+                          snug=True)
     body = [palm]
     radii = [np.full(len(palm), pr)]
     if g.wrist_length_m > 0:
         wrist, wr = _cover_box((-g.finger_depth_m - g.palm_depth_m - g.wrist_length_m / 2, 0.0, 0.0),
                                (g.wrist_length_m / 2, g.wrist_width_m / 2, g.wrist_width_m / 2),
-                               BODY_SPHERE_SPACING_M)
+                               WRIST_SPHERE_SPACING_M, snug=True)
         body.append(wrist)
         radii.append(np.full(len(wrist), wr))
     return f, np.full(len(f), fr), np.concatenate(body), np.concatenate(radii)
@@ -150,14 +170,19 @@ class _Grid:
             return free
         step = self.cell * (2 * ESCAPE_DILATION_CELLS)  # the dilated shell is thicker than a step
         ts = np.arange(0, int(np.ceil(np.linalg.norm(self.dims) * self.cell / step)) + 1) * step
-        chunk = max(1, PAIR_CHUNK // (len(ESCAPE_DIRECTIONS) * len(ts)))
-        for s0 in range(0, len(test), chunk):
-            t = test[s0:s0 + chunk]
-            samp = t[:, None, None, :] + ESCAPE_DIRECTIONS[None, :, None, :] * ts[None, None, :, None]
+        free = self._lookup(self.solid, test, 0) == 0  # not in an occupied cell
+        open_ = np.nonzero(free)[0]
+        free[:] = False
+        # one direction at a time, only for the points no earlier direction let out (most leave upwards)
+        for direction in ESCAPE_DIRECTIONS:
+            if len(open_) == 0:
+                break
+            samp = test[open_, None, :] + direction[None, None, :] * ts[None, :, None]
             hit = self._lookup(self.solid, samp, 0).reshape(samp.shape[:-1]).astype(bool)
             hit |= samp[..., 2] < self.floor_z
-            start_solid = hit[:, 0, 0]
-            free[s0:s0 + chunk] = ~start_solid & ~hit.any(axis=2).all(axis=1)
+            out = ~hit.any(axis=1)
+            free[open_[out]] = True
+            open_ = open_[~out]
         return free
 
 
@@ -191,20 +216,24 @@ class AntipodalProposer(GraspProposer):
         grid = _Grid(P, a.voxel_m, pad=float(max(f_r.max(), b_r.max())) + 2 * a.voxel_m, floor_z=self.cfg.table_z_m)
         t1 = time.perf_counter()
         seeds = self._seeds(P, rng)
-        C1, Y1, W1 = self._pairs(P, N, tree, seeds)
+        C1, Y1, W1, outer = self._pairs(P, N, tree, seeds)
         (C2, Y2, W2), (C3, Y3, W3, E3) = self._thin(P, N, tree, seeds)
-        C = np.concatenate([C1, C2, C3])
-        Y = np.concatenate([Y1, Y2, Y3])
+        C4, Y4, W4, E4 = self._level(P, N, tree, seeds)
+        C = np.concatenate([C1, C2, C3, C4])
+        Y = np.concatenate([Y1, Y2, Y3, Y4])
         level = np.abs(Y[:, 2]) < np.sin(a.level_snap_rad)
         Y[level, 2] = 0.0
         Y = _normalise(Y)
-        Wp = np.concatenate([W1, W2, W3])
-        kind = np.array(["pair"] * len(C1) + ["thin"] * len(C2) + ["edge"] * len(C3))
-        # antipodality decided per axis (edges), NaN = from the contact points' normals
-        axis_cos = np.concatenate([np.full(len(C1) + len(C2), np.nan), E3])
+        Wp = np.concatenate([W1, W2, W3, W4])
+        kind = np.concatenate([np.where(outer, "outer", "pair"), np.full(len(C2), "thin"), np.full(len(C3), "edge"),
+                               np.full(len(C4), "level")]).astype(KIND_DTYPE)
+        # antipodality decided per axis (edge and level axes), NaN = from the contact points' normals
+        axis_cos = np.concatenate([np.full(len(C1) + len(C2), np.nan), E3, E4])
+        C, Y, Wp, kind, axis_cos = self._lifted(C, Y, Wp, kind, axis_cos)
         t2 = time.perf_counter()
-        self.last_counts = {"points": len(P), "seeds": len(seeds), "pairs": len(C1), "thin": len(C2),
-                            "edge": len(C3)}
+        self.last_counts = {"points": len(P), "seeds": len(seeds), "pairs": len(C1) - int(outer.sum()),
+                            "outer": int(outer.sum()), "thin": len(C2), "edge": len(C3), "level": len(C4),
+                            "lifted": int(np.count_nonzero(np.char.endswith(kind, "+lift")))}
         grasps = self._evaluate(P, N, tree, grid, C, Y, Wp, kind, axis_cos)
         t3 = time.perf_counter()
         self.last_timing = {"prepare_s": t1 - t0, "contacts_s": t2 - t1, "evaluate_s": t3 - t2,
@@ -264,21 +293,130 @@ class AntipodalProposer(GraspProposer):
         S, T = len(seeds), len(ts)
         hit = np.isfinite(dist).reshape(S, 2, T)
         j = np.where(hit.reshape(-1), j, 0).reshape(S, 2, T)
-        # the first surface met along each ray is the only possible opposite contact
+        # opposite contacts: the first surface met along each ray, and ("outer") the last one within the gripper's
+        # reach when a gap lies between them: the fingers then clamp everything in between (both arms of a loop
+        # handle, a stack of parts); the free-space and collision tests reject it where a finger would be inside
         first = hit.argmax(axis=2)  # (S, 2)
+        last = T - 1 - hit[..., ::-1].argmax(axis=2)
         any_hit = hit.any(axis=2)
-        q_idx = np.take_along_axis(j, first[..., None], axis=2)[..., 0]
-        q = P[q_idx]
-        d = q - p[:, None, :]
-        length = np.linalg.norm(d, axis=-1)
-        dh = d / np.maximum(length, 1e-12)[..., None]
+        after = ~hit & (np.arange(T) > first[..., None])
+        gap = after.any(axis=2) & (after.argmax(axis=2) < last)
         cos_cone = np.cos(a.friction_cone_rad)
-        ok = (any_hit & (length >= a.min_width_m) & (length <= w_max)
-              & (np.abs(np.sum(n[:, None, :] * dh, axis=-1)) >= cos_cone)
-              & (np.abs(np.sum(N[q_idx] * dh, axis=-1)) >= cos_cone))
-        s_i, d_i = np.nonzero(ok)
-        centres = 0.5 * (p[s_i] + q[s_i, d_i])
-        return centres, dh[s_i, d_i], length[s_i, d_i]
+        out_c, out_y, out_w, out_outer = [], [], [], []
+        for sel, is_outer in ((first, False), (last, True)):
+            q_idx = np.take_along_axis(j, sel[..., None], axis=2)[..., 0]
+            d = P[q_idx] - p[:, None, :]
+            length = np.linalg.norm(d, axis=-1)
+            dh = d / np.maximum(length, 1e-12)[..., None]
+            ok = (any_hit & (length >= a.min_width_m) & (length <= w_max)
+                  & (np.abs(np.sum(n[:, None, :] * dh, axis=-1)) >= cos_cone)
+                  & (np.abs(np.sum(N[q_idx] * dh, axis=-1)) >= cos_cone))
+            if is_outer:
+                ok &= gap
+            s_i, d_i = np.nonzero(ok)
+            out_c.append(0.5 * (p[s_i] + P[q_idx[s_i, d_i]]))
+            out_y.append(dh[s_i, d_i])
+            out_w.append(length[s_i, d_i])
+            out_outer.append(np.full(len(s_i), is_outer))
+        return (np.concatenate(out_c), np.concatenate(out_y), np.concatenate(out_w), np.concatenate(out_outer))
+
+    def _level(self, P, N, tree, seeds):
+        """Level contact axes for parallel flat pads on tilted surfaces (prisms, chamfered bars, cones).
+
+        Flat pads closing along a horizontal axis touch the object where it sticks out furthest along that axis
+        (a hexagonal handle's edges, a chamfered bar's flats), whatever the surface normals are there. For each
+        seed whose normal is tilted between ``level_snap_rad`` and ``level_max_tilt_rad`` from horizontal, the
+        horizontal projection h of the normal is the axis; the object's points in a tube of ``level_tube_m``
+        around the horizontal line through the seed give the extremes along h (the two contacts, within the
+        gripper's reach and ``finger_clearance_m`` of the first surface met along the line). The axis carries its
+        own antipodality: the angle between h and the line joining the two extreme contact patches (they must lie
+        within the friction cone of each other, as for any two-contact grasp).
+
+        Returns (centres, axes, widths, axis_cos).
+        """
+        a = self.cfg.antipodal
+        empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        p, n = P[seeds], N[seeds]
+        tilt = np.abs(n[:, 2])
+        sel = np.nonzero((tilt > np.sin(a.level_snap_rad)) & (tilt < np.sin(a.level_max_tilt_rad)))[0]
+        if len(sel) == 0:
+            return empty
+        p = p[sel]
+        h = _normalise(np.concatenate([n[sel, :2], np.zeros((len(sel), 1))], axis=1))
+        w_max = self._max_contact_width()
+        step = a.voxel_m * RAY_STEP_VOXELS
+        ts = np.arange(a.min_width_m, w_max + step, step)
+        dirs = np.stack([h, -h], axis=1)
+        samples = p[:, None, None, :] + dirs[:, :, None, :] * ts[None, None, :, None]
+        dist, _ = tree.query(samples.reshape(-1, 3), k=1, distance_upper_bound=a.voxel_m * RAY_HIT_RADIUS_VOXELS)
+        hit = np.isfinite(dist).reshape(len(sel), 2, len(ts))
+        side = hit.any(axis=2)
+        # the ray into the object: the one that meets a surface first (if both do)
+        first = np.where(side, hit.argmax(axis=2), len(ts))
+        into = np.argmin(first, axis=1)
+        reach = ts[np.minimum(first[np.arange(len(sel)), into], len(ts) - 1)]
+        ok = side.any(axis=1)
+        if not ok.any():
+            return empty
+        p, h, reach = p[ok], h[ok] * np.where(into[ok] == 0, 1.0, -1.0)[:, None], reach[ok]
+        # the tube: points within level_tube_m of the line, from finger_clearance_m behind the seed to that much
+        # beyond the first surface met
+        ext = a.finger_clearance_m
+        centre = p + h * (reach / 2.0)[:, None]
+        radius = np.sqrt((reach / 2.0 + ext) ** 2 + 2.0 * a.level_tube_m ** 2)
+        k, idx = _ball_pairs(tree, centre, radius)
+        rel = P[idx] - p[k]
+        t = np.einsum("ij,ij->i", rel, h[k])
+        perp = rel - t[:, None] * h[k]
+        inside = (np.abs(perp[:, 2]) <= a.level_tube_m) & (np.linalg.norm(perp[:, :2], axis=1) <= a.level_tube_m)
+        inside &= (t >= -ext) & (t <= reach[k] + ext)
+        k, idx, t = k[inside], idx[inside], t[inside]
+        m = len(p)
+        lo, hi = np.full(m, np.inf), np.full(m, -np.inf)
+        np.minimum.at(lo, k, t)
+        np.maximum.at(hi, k, t)
+        band = max(a.contact_tolerance_m, a.voxel_m)
+        at_lo = t <= lo[k] + band
+        at_hi = t >= hi[k] - band
+
+        def centroid(mask):
+            cnt = np.bincount(k[mask], minlength=m).astype(np.float64)
+            c = np.stack([np.bincount(k[mask], weights=P[idx[mask], d], minlength=m) for d in range(3)], axis=1)
+            return c / np.maximum(cnt, 1.0)[:, None], cnt
+
+        c_lo, n_lo = centroid(at_lo)
+        c_hi, n_hi = centroid(at_hi)
+        width = hi - lo
+        good = ((n_lo >= a.min_contact_points) & (n_hi >= a.min_contact_points) & np.isfinite(width)
+                & (width >= a.min_width_m) & (width <= w_max))
+        if not good.any():
+            return empty
+        join = c_hi[good] - c_lo[good]
+        axis_cos = np.abs(np.sum(_normalise(join) * h[good], axis=1))
+        keep = axis_cos >= np.cos(a.friction_cone_rad)
+        centres = 0.5 * (c_lo[good] + c_hi[good])[keep]
+        return centres, h[good][keep], width[good][keep], axis_cos[keep]
+
+    def _lifted(self, C, Y, Wp, kind, axis_cos):
+        """Add lifted copies of level axes that sit too low for a top-down grasp over the table.
+
+        On an object lying flat (a knife handle, a screwdriver), the contact line found at a seed's height may be so
+        low that even the shallowest fingertip insertion would put the fingertips closer to the table than
+        ``table_clearance_m``. The same flanks can be clamped higher up: the copy moves the contact line up to
+        where the shallowest insertion just clears the table (at most ``max_lift_m``); the contact counts of
+        the closing region then decide whether there is still something to clamp there.
+        """
+        a = self.cfg.antipodal
+        d_min = min(a.insertion_depths_m)
+        need = self.cfg.table_z_m + a.table_clearance_m + d_min + LIFT_SLACK_M - C[:, 2]
+        lift = (np.abs(Y[:, 2]) < 1e-9) & (need > 0.0) & (need <= a.max_lift_m)
+        if not lift.any():
+            return C, Y, Wp, kind, axis_cos
+        up = C[lift].copy()
+        up[:, 2] += need[lift]
+        return (np.concatenate([C, up]), np.concatenate([Y, Y[lift]]), np.concatenate([Wp, Wp[lift]]),
+                np.concatenate([kind, np.char.add(kind[lift], "+lift")]).astype(KIND_DTYPE),
+                np.concatenate([axis_cos, axis_cos[lift]]))
 
     def _thin(self, P, N, tree, seeds):
         """Candidates on thin structures (local extent along the normal below ``thin_max_width_m``).
@@ -393,31 +531,13 @@ class AntipodalProposer(GraspProposer):
         # contact points: in the band at a finger and with a normal inside the friction cone about the axis
         aligned = ny >= np.cos(a.friction_cone_rad)
 
-        # --- gripper as spheres (fingers, palm, wrist), checked against the cloud's distance field, for all
-        # (approach, depth, axis) frames at once
-        f_uyz, f_r, b_uyz, b_r = _gripper_spheres(g)
-        n_f = len(f_r)
-        sph_u = np.concatenate([f_uyz[:, 0], b_uyz[:, 0]])
-        sph_z = np.concatenate([f_uyz[:, 2], b_uyz[:, 2]])
-        sph_r = np.concatenate([f_r, b_r])
-        y_finger = w_open / 2.0 + g.finger_thickness_m / 2.0  # finger mid-plane, per axis
-        sph_y = np.concatenate([f_uyz[None, :, 1] * y_finger[:, None], np.broadcast_to(b_uyz[:, 1], (K, len(b_r)))],
-                               axis=1)  # (K, S)
         cs, sn = np.cos(phis), np.sin(phis)
-        x = cs[:, None, None] * e1[None] + sn[:, None, None] * e2[None]  # (n_phi, K, 3)
-        z = sn[:, None, None] * e1[None] - cs[:, None, None] * e2[None]
-        base = (C[None, :, None, :] + sph_u[None, None, :, None] * x[:, :, None, :]
-                + sph_y[None, :, :, None] * Y[None, :, None, :] + sph_z[None, None, :, None] * z[:, :, None, :])
-        centres = base[:, None] + depths[None, :, None, None, None] * x[:, None, :, None, :]  # (n_phi, n_d, K, S, 3)
-        clear = grid.distance(centres) - sph_r  # (n_phi, n_d, K, S)
-        slack = grid.cell / 2.0  # distance-field quantisation
-        collide = clear.min(axis=-1) < -slack
-        min_gap = np.clip(clear[..., :n_f].min(axis=-1) + slack, 0.0, margin)
-        shape = collide.shape
-
-        # --- contact counts per frame: band points at each finger inside the closing region (|u| <= depth). A
-        # point inside the region at one depth is inside at every larger one: count at the smallest, then cumsum.
-        u = np.abs(cs[:, None] * av[None] + sn[:, None] * bv[None])  # (n_phi, pairs)
+        # --- contact counts per frame: band points at each finger inside the closing region. Along the approach a
+        # contact must lie at least contact_overlap_m behind the fingertips (a pad grazing a surface with its tip
+        # edge holds nothing; noise alone puts points there). A point that counts at one depth counts at every
+        # larger one: bin it at the smallest, then cumsum.
+        u_s = cs[:, None] * av[None] + sn[:, None] * bv[None]  # (n_phi, pairs), towards the fingertips
+        u = np.maximum(-u_s, u_s + a.contact_overlap_m)
         in_z = np.abs(sn[:, None] * av[None] - cs[:, None] * bv[None]) <= h2
         d_first = np.searchsorted(depths, u, side="left")
         inside = in_z & (d_first < n_d)
@@ -430,49 +550,71 @@ class AntipodalProposer(GraspProposer):
 
         n_plus, n_minus = count(plus), count(minus)
         s_plus, s_minus = count(plus & aligned), count(minus & aligned)
-
-        table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
-
-        # --- validity and score: both fingers need aligned contacts (s_plus / s_minus count them)
-        # edge axes: the sheet's points at both edges are the contacts (their normals are the sheet's)
+        # edge and level axes: every band point at each finger is a contact (their normals say nothing there)
         by_axis = np.isfinite(axis_cos)[None, None, :]
         s_plus = np.where(by_axis, n_plus, s_plus)
         s_minus = np.where(by_axis, n_minus, s_minus)
-        valid = (~collide & table_ok & (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points))
-        self.last_counts.update(frames=int(valid.size), cloud_clear=int((~collide).sum()),
-                                table_clear=int(table_ok.sum()),
-                                contacts=int(((s_plus >= a.min_contact_points)
-                                              & (s_minus >= a.min_contact_points)).sum()),
-                                valid=int(valid.sum()))
+        table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
+        contact_ok = (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points)
+
+        # --- gripper as spheres (fingers, palm, wrist), checked against the cloud's distance field, only for the
+        # frames that clear the table and have contacts at both fingers (the costly part)
+        pi, di, ki = np.nonzero(table_ok & contact_ok)
+        self.last_counts.update(frames=int(table_ok.size), table_clear=int(table_ok.sum()),
+                                contacts=int(contact_ok.sum()), checked=len(ki))
+        if len(ki) == 0:
+            return []
+        f_uyz, f_r, b_uyz, b_r = _gripper_spheres(g)
+        n_f = len(f_r)
+        sph_u = np.concatenate([f_uyz[:, 0], b_uyz[:, 0]])
+        sph_z = np.concatenate([f_uyz[:, 2], b_uyz[:, 2]])
+        sph_r = np.concatenate([f_r, b_r])
+        y_finger = w_open / 2.0 + g.finger_thickness_m / 2.0  # finger mid-plane, per axis
+        sph_y = np.concatenate([f_uyz[None, :, 1] * y_finger[:, None], np.broadcast_to(b_uyz[:, 1], (K, len(b_r)))],
+                               axis=1)  # (K, S)
+        xf = cs[pi, None] * e1[ki] + sn[pi, None] * e2[ki]  # (F, 3) approach of each checked frame
+        zf = sn[pi, None] * e1[ki] - cs[pi, None] * e2[ki]
+        origin = C[ki] + xf * depths[di][:, None]  # fingertips
+        clear = np.empty((len(ki), len(sph_r)))
+        for c0 in range(0, len(ki), max(1, PAIR_CHUNK // (3 * len(sph_r)))):
+            sl = slice(c0, c0 + max(1, PAIR_CHUNK // (3 * len(sph_r))))
+            centres = (origin[sl, None, :] + sph_u[None, :, None] * xf[sl, None, :]
+                       + sph_y[ki[sl], :, None] * Y[ki[sl], None, :] + sph_z[None, :, None] * zf[sl, None, :])
+            clear[sl] = grid.distance(centres) - sph_r
+        slack = grid.cell / 2.0  # distance-field quantisation
+        # fingers: the field only rejects what surely collides (it can be off by a cell diagonal); the exact test
+        # below decides the rest. Palm and wrist: the field with the margin.
+        field_err = grid.cell * np.sqrt(3.0)
+        collide = ((clear[:, :n_f].min(axis=-1) < a.collision_margin_m - field_err)
+                   | (clear[:, n_f:].min(axis=-1) < a.collision_margin_m - slack))
+        min_gap = np.clip(clear[:, :n_f].min(axis=-1) + slack, 0.0, margin)
+        self.last_counts["cloud_clear"] = int((~collide).sum())
+        pi, di, ki, min_gap = pi[~collide], di[~collide], ki[~collide], min_gap[~collide]
+        xf, zf, origin = xf[~collide], zf[~collide], origin[~collide]
+        ok = self._fingers_clear(P, tree, origin, xf, Y[ki], zf, w_open[ki])
+        self.last_counts["valid"] = int(ok.sum())
+        pi, di, ki, min_gap, xf, origin = pi[ok], di[ok], ki[ok], min_gap[ok], xf[ok], origin[ok]
+        if len(ki) == 0:
+            return []
+
+        # --- score of the valid frames
+        sp, sm = s_plus[pi, di, ki], s_minus[pi, di, ki]
+        npl, nmi = n_plus[pi, di, ki], n_minus[pi, di, ki]
         # antipodality: the share of band points whose normals lie in the cone, the worse finger counts
-        s_antip = np.minimum(s_plus / np.maximum(n_plus, 1), s_minus / np.maximum(n_minus, 1))
+        s_antip = np.minimum(sp / np.maximum(npl, 1), sm / np.maximum(nmi, 1))
         edge_antip = np.clip(1.0 - np.arccos(np.clip(np.nan_to_num(axis_cos, nan=1.0), -1, 1))
                              / a.friction_cone_rad, 0.0, 1.0)
-        s_antip = np.where(by_axis, edge_antip[None, None, :], s_antip)
-        area = 2.0 * depths[None, :, None] * g.finger_height_m
+        s_antip = np.where(np.isfinite(axis_cos[ki]), edge_antip[ki], s_antip)
+        area = 2.0 * depths[di] * g.finger_height_m
         n_ref = np.maximum(a.min_contact_points, SUPPORT_REFERENCE_FRACTION * area / a.voxel_m ** 2)
-        s_support = np.clip(np.minimum(s_plus, s_minus) / n_ref, 0.0, 1.0)
+        s_support = np.clip(np.minimum(sp, sm) / n_ref, 0.0, 1.0)
         s_clear = min_gap / margin
         wts = np.asarray(a.weights, dtype=np.float64)
         wts = wts / wts.sum()
-        # gravity torque about an off-centre grasp: a closing axis along the torque axis can only resist it by
-        # torsional pad friction, one across it by the pads' pressure distribution
-        lever = C - P.mean(axis=0)
-        lever[:, 2] = 0.0
-        lever_len = np.linalg.norm(lever, axis=1)
-        torque_axis = _normalise(np.cross([0.0, 0.0, 1.0], lever))
-        along = np.abs(np.sum(Y * torque_axis, axis=1)) * np.minimum(1.0, lever_len / a.torque_lever_m)
-        s_torque = np.broadcast_to(1.0 - along, shape)
-        score = wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear + wts[3] * s_torque
-
-        pi, di, ki = np.nonzero(valid)
-        if len(ki) == 0:
-            return []
-        c, s = np.cos(phis[pi]), np.sin(phis[pi])
-        x = c[:, None] * e1[ki] + s[:, None] * e2[ki]
-        origin = C[ki] + x * depths[di][:, None]
-        T = frame_from_axes(x, Y[ki], origin)
-        sc = score[pi, di, ki]
+        axes, at = np.unique(ki, return_inverse=True)  # the torque term is per axis: only the valid ones
+        s_torque = self._torque_score(P, tree, C[axes])[at]
+        sc = (wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear) * s_torque
+        T = frame_from_axes(xf, Y[ki], origin)
         keep = self._nms(T, C[ki], sc)
         out = []
         for m in keep:
@@ -480,11 +622,69 @@ class AntipodalProposer(GraspProposer):
             out.append(Grasp(Transform(T[m], BASE_FRAME, GRASP_FRAME), float(w_open[k]), float(2 * depths[di[m]]),
                              float(g.finger_height_m), float(sc[m]), self.name,
                              meta={"kind": str(kind[k]), "contact_width_m": float(Wp[k]),
-                                   "antipodality": float(s_antip[pi[m], di[m], k]),
-                                   "support": float(s_support[pi[m], di[m], k]),
-                                   "clearance": float(s_clear[pi[m], di[m], k]),
-                                   "torque": float(s_torque[pi[m], di[m], k])}))
+                                   "antipodality": float(s_antip[m]), "support": float(s_support[m]),
+                                   "clearance": float(s_clear[m]), "torque": float(s_torque[m])}))
         return out
+
+    def _fingers_clear(self, P, tree, origin, x, y, z, w_open) -> np.ndarray:
+        """Exact finger test, as the motion planner's collision checker does it: no cloud point outside the
+        closing region (widened by the contact tolerance across the pads and the margin along them) may come
+        closer than ``collision_margin_m`` to either finger box. Frames given by fingertip origin and axes (F, 3)."""
+        a, g = self.cfg.antipodal, self.cfg.gripper
+        F = len(origin)
+        if F == 0:
+            return np.zeros(0, bool)
+        m = a.collision_margin_m
+        half = np.array([g.finger_depth_m / 2.0, g.finger_thickness_m / 2.0, g.finger_height_m / 2.0])
+        mid = w_open / 2.0 + half[1]  # finger mid-plane offset along the closing axis
+        ok = np.ones(F, bool)
+        for sign in (1.0, -1.0):
+            centres = origin - x * half[0] + y * (sign * mid)[:, None]
+            f, j = _ball_pairs(tree, centres, np.full(F, float(np.linalg.norm(half)) + m))
+            rel = P[j] - origin[f]
+            lx = np.einsum("ij,ij->i", rel, x[f])
+            ly = np.einsum("ij,ij->i", rel, y[f])
+            lz = np.einsum("ij,ij->i", rel, z[f])
+            between = ((lx >= -g.finger_depth_m) & (lx <= 0.0) & (np.abs(ly) <= w_open[f] / 2.0 + a.contact_tolerance_m)
+                       & (np.abs(lz) <= half[2] + m))
+            q = np.stack([np.abs(lx + half[0]) - half[0], np.abs(ly - sign * mid[f]) - half[1],
+                          np.abs(lz) - half[2]], axis=1)
+            dist = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+            hit = ~between & (dist < m)
+            ok &= np.bincount(f[hit], minlength=F) == 0
+        return ok
+
+    def _torque_score(self, P, tree, C) -> np.ndarray:
+        """Resistance to the weight's torque about an off-centre grasp, in [0, 1], per contact axis.
+
+        Lifting a grasp a horizontal lever ``l`` away from the centre of mass (the cloud centroid) loads the pads
+        with a torque about the horizontal axis t perpendicular to the lever. Flat pads clamping a bar resist a
+        torque across the bar through the pressure along the clamped length, but hardly one about the bar's own
+        axis: the bar rolls between them (a pot lifted by the middle of its side handle tips away; held by the
+        handle's arm, near where it meets the pot, it does not). The bar direction is the principal axis of the
+        surface within ``torque_radius_m`` of the contact centre, weighted by how elongated that patch is (flat or
+        bulky surfaces have no such axis). Score = 1 - |t . bar| * elongation * min(1, l / torque_lever_m).
+        """
+        a = self.cfg.antipodal
+        K = len(C)
+        k, j = _ball_pairs(tree, C, np.full(K, a.torque_radius_m))
+        cnt = np.bincount(k, minlength=K).astype(np.float64)
+        mean = np.stack([np.bincount(k, weights=P[j, d], minlength=K) for d in range(3)], axis=1)
+        mean /= np.maximum(cnt, 1.0)[:, None]
+        rel = P[j] - mean[k]
+        cov = np.zeros((K, 3, 3))
+        for r in range(3):
+            for c in range(r, 3):
+                cov[:, r, c] = cov[:, c, r] = np.bincount(k, weights=rel[:, r] * rel[:, c], minlength=K)
+        evals, evecs = np.linalg.eigh(cov / np.maximum(cnt, 1.0)[:, None, None])  # ascending
+        bar = evecs[:, :, 2]
+        elongation = np.where(cnt >= 3, 1.0 - evals[:, 1] / np.maximum(evals[:, 2], 1e-12), 0.0)
+        lever = C - P.mean(axis=0)
+        lever[:, 2] = 0.0
+        lever_len = np.linalg.norm(lever, axis=1)
+        t = _normalise(np.cross([0.0, 0.0, 1.0], lever))
+        roll = np.abs(np.sum(t * bar, axis=1)) * elongation * np.minimum(1.0, lever_len / a.torque_lever_m)
+        return np.clip(1.0 - roll, 0.0, 1.0)
 
     def _table_ok(self, C, Y, e1, e2, phis, depths, w_open) -> np.ndarray:
         """(n_phi, n_depth, K) True where every gripper box stays above the table plus clearance."""
@@ -515,8 +715,22 @@ class AntipodalProposer(GraspProposer):
         return out
 
     def _nms(self, T: np.ndarray, centres: np.ndarray, score: np.ndarray) -> list[int]:
+        """Greedy pose NMS, best score first. When fewer than ``min_candidates`` survive (small or flat objects,
+        whose few graspable spots lie close together), a second pass fills up with the best of the suppressed
+        ones that are at least ``nms_fill_distance_m`` from every kept grasp of similar rotation."""
         a = self.cfg.antipodal
         order = np.argsort(-score, kind="stable")
+        keep = self._greedy(T, centres, order, a.nms_distance_m)
+        if len(keep) < min(a.min_candidates, a.top_n) and a.nms_fill_distance_m < a.nms_distance_m:
+            kept = set(keep)
+            refill = np.concatenate([np.asarray(keep, dtype=np.int64),
+                                     np.asarray([m for m in order if m not in kept], dtype=np.int64)])
+            keep = self._greedy(T, centres, refill, a.nms_fill_distance_m)
+            keep = sorted(keep, key=lambda m: (-score[m], m))
+        return keep
+
+    def _greedy(self, T: np.ndarray, centres: np.ndarray, order: np.ndarray, distance_m: float) -> list[int]:
+        a = self.cfg.antipodal
         R = T[:, :3, :3]
         alive = np.ones(len(order), bool)
         keep: list[int] = []
@@ -529,7 +743,7 @@ class AntipodalProposer(GraspProposer):
             if len(keep) >= a.top_n:
                 break
             rest = slice(n + 1, None)
-            close = np.linalg.norm(cs[rest] - cs[n], axis=1) < a.nms_distance_m
+            close = np.linalg.norm(cs[rest] - cs[n], axis=1) < distance_m
             # rotation angle via trace; a half turn about x (fingers swapped) is the same grasp
             tr = np.einsum("ij,kij->k", Rs[n], Rs[rest])
             tr_flip = tr - 2.0 * (np.einsum("i,ki->k", Rs[n][:, 1], Rs[rest][:, :, 1])

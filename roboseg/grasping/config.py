@@ -57,6 +57,14 @@ class AntipodalConfig(Section):
     level_snap_rad: float = Field(math.radians(10.0), ge=0.0,
                                   description="contact axes within this angle of horizontal are made horizontal "
                                               "(flat-lying objects: keeps the lower finger off the table) [rad]")
+    level_max_tilt_rad: float = Field(math.radians(50.0), ge=0.0, lt=math.pi / 2,
+                                      description="seeds whose normals are tilted up to this angle from horizontal "
+                                                  "also get a level axis, clamped at the object's extremes along "
+                                                  "it (hexagonal or chamfered handles, cones) [rad]")
+    level_tube_m: float = Field(0.006, gt=0.0, description="half-size of the tube around a level axis in which the "
+                                                           "object's extremes are looked for [m]")
+    max_lift_m: float = Field(0.012, ge=0.0, description="level contact lines too low for a top-down grasp over "
+                                                         "the table are also tried up to this much higher [m]")
     approach_directions: int = Field(8, ge=1, description="approach directions tried around each contact axis [-]")
     insertion_depths_m: tuple[float, ...] = Field((0.004, 0.010, 0.018),
                                                   description="how far the fingertips reach past the contact line "
@@ -64,20 +72,36 @@ class AntipodalConfig(Section):
     contact_tolerance_m: float = Field(0.003, ge=0.0,
                                        description="points this far outside the contacts still count as the "
                                                    "grasped surface (noise) [m]")
+    contact_overlap_m: float = Field(0.002, ge=0.0,
+                                     description="contact points count only this far behind the fingertips (a "
+                                                 "pad grazing a surface with its tip edge holds nothing; depth "
+                                                 "noise alone puts points there) [m]")
+    collision_margin_m: float = Field(0.005, ge=0.0,
+                                      description="clearance the fingers (exact box test) and the palm and wrist "
+                                                  "(distance field quantised to voxel_m) must keep from the cloud "
+                                                  "outside the closing region: the motion planner's "
+                                                  "motion.collision.environment_margin_m [m]")
     finger_clearance_m: float = Field(0.010, ge=0.0,
                                       description="extra opening on each side before closing [m]")
     table_clearance_m: float = Field(0.006, ge=0.0, description="min gap between gripper boxes and the table [m]")
     table_band_m: float = Field(0.004, ge=0.0, description="points below table + this are treated as table [m]")
     nms_distance_m: float = Field(0.010, gt=0.0, description="pose NMS: translation radius [m]")
     nms_angle_rad: float = Field(math.radians(30.0), gt=0.0, description="pose NMS: rotation radius [rad]")
+    min_candidates: int = Field(20, ge=0, description="when fewer survive the NMS, it is repeated with "
+                                                      "nms_fill_distance_m to fill up to this many [-]")
+    nms_fill_distance_m: float = Field(0.005, gt=0.0, description="pose NMS translation radius of the fill-up "
+                                                                   "pass [m]")
     top_n: int = Field(200, ge=1, description="candidates returned, best first [-]")
     min_contact_points: int = Field(2, ge=1, description="min points near each finger for a candidate [-]")
-    weights: tuple[float, float, float, float] = Field(
-        (0.5, 0.3, 0.2, 0.4), description="score weights: antipodality, contact support, clearance, gravity-torque "
-                                          "resistance (closing axis across the torque the object's weight puts on "
-                                          "an off-centre grasp; centre of mass = cloud centroid) [-]")
+    weights: tuple[float, float, float] = Field(
+        (0.5, 0.3, 0.2), description="score weights of antipodality, contact support and clearance; the weighted "
+                                     "mean is multiplied by the torque term (a grasp whose clamped bar lies along "
+                                     "the axis of the torque the object's weight puts on it rolls and drops it, "
+                                     "however antipodal; centre of mass = cloud centroid) [-]")
     torque_lever_m: float = Field(0.05, gt=0.0, description="lever arm (grasp to cloud centroid, horizontal) at "
                                                             "which the torque term counts fully [m]")
+    torque_radius_m: float = Field(0.015, gt=0.0, description="radius of the surface patch whose principal axis "
+                                                              "is the clamped bar's direction (torque term) [m]")
 
     @field_validator("insertion_depths_m")
     @classmethod
