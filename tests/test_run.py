@@ -43,3 +43,20 @@ def test_real_profile_without_a_robot_fails_cleanly(tmp_path, capsys):
     for f in ("config.yaml", "log.txt", "ticks.jsonl", "tree.svg", "report.html"):
         assert (out / f).exists(), f
     assert "Traceback" not in capsys.readouterr().err  # a world failure, not a crash
+
+
+def test_simulated_segmenter_answers_under_the_discovered_names():
+    from roboseg.objects import get_object
+    from roboseg.perception.discovery import Discovery
+    from roboseg.runtime.backends import sim_part_names
+    from roboseg.runtime.context import RunRequest
+    from roboseg.runtime.results import judge_parts
+
+    mug = get_object("mug")
+    d = Discovery("mug", ["body of the mug", "handle on the mug"],
+                  ground_truth={"body of the mug": "mug body", "handle on the mug": "mug handle"})
+    assert sim_part_names(mug, d) == ["body of the mug", "handle on the mug"]  # label-index order kept
+    assert sim_part_names(mug, None) == ["mug body", "mug handle"]
+    # part success is judged on the library part the rephrased target stands for, or on the plan's target
+    assert judge_parts(RunRequest("t", "mug"), ["handle on the mug"], d) == ["mug handle"]
+    assert judge_parts(RunRequest("t", "mug", judge_parts=["mug body"]), ["handle on the mug"], d) == ["mug body"]

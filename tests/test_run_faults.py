@@ -212,7 +212,7 @@ def test_target_part_never_segmented_rescans_then_fails_cleanly(tmp_path):
     cfg = fast_cfg("run.max_coverage_rescans=2", "scan.n_views=6")
     inner = default_segmenter_factory(cfg, get_object("mug"), SEED)
     r = execute_run(cfg, request(), tmp_path / "run", progress_stream=False,
-                    backend_overrides={"segmenter_factory": lambda: DropPart(inner(), "mug handle")})
+                    backend_overrides={"segmenter_factory": lambda d: DropPart(inner(d), "mug handle")})
     assert r["status"] == "failure" and not r["physical_success"]
     assert "'mug handle' has 0 labelled map points" in r["failure_reason"]
     assert [s["kind"] for s in r["scans"]] == ["scan", "rescan", "rescan"]  # bounded: two rescans, no more

@@ -21,13 +21,15 @@ class Backends:
     discoverer: Any
     resolver: Any
     proposers: list[tuple[str, Callable[[], Any]]]
-    segmenter_factory: Callable[[], Any]
+    segmenter_factory: Callable[[Any], Any]  # (discovery or None) -> Segmenter
     planning_factory: Callable[[], Any]
     discovery_cache: Any = None
     notes: dict = field(default_factory=dict)
 
-    def make_segmenter(self):
-        return self.segmenter_factory()
+    def make_segmenter(self, discovery=None):
+        """The segmenter for a scan; ``discovery`` (the validated part list) lets the simulated one answer under the
+        discovered part names."""
+        return self.segmenter_factory(discovery)
 
     def make_planning(self):
         return self.planning_factory()
@@ -39,21 +41,29 @@ class Backends:
                 **self.notes}
 
 
-def default_segmenter_factory(cfg, spec, seed: int) -> Callable[[], Any]:
+def sim_part_names(spec, discovery=None) -> list[str]:
+    """The library's part names in label-index order, each replaced by the name the discoverer used for it (its
+    ``ground_truth`` map), so the simulated segmenter answers the prompts the mapper votes with."""
+    said = {lib: name for name, lib in (getattr(discovery, "ground_truth", None) or {}).items()}
+    return [said.get(p, p) for p in spec.part_names]
+
+
+def default_segmenter_factory(cfg, spec, seed: int) -> Callable[[Any], Any]:
     """``perception.segmenter.backend``: ``sam3`` (the real model) or ``sim`` (ground-truth labels through a noise
-    model: a simulated stand-in that needs the twin's frames and the object description)."""
+    model: a simulated stand-in that needs the twin's frames and the object description). The factory takes the
+    run's Discovery (or None)."""
     from roboseg.perception.segmenter import make_segmenter
 
     seg_cfg = cfg.perception.segmenter
     if seg_cfg.backend == "sim":
         if spec is None:
             raise ValueError("the simulated segmenter needs the object description (--object / --object-file)")
-        return lambda: make_segmenter(seg_cfg, part_names=list(spec.part_names), seed=seed)
-    return lambda: make_segmenter(seg_cfg)
+        return lambda discovery=None: make_segmenter(seg_cfg, part_names=sim_part_names(spec, discovery), seed=seed)
+    return lambda discovery=None: make_segmenter(seg_cfg)
 
 
 def make_backends(cfg, spec, seed: int, *, discoverer=None, resolver=None, proposer=None,
-                  segmenter_factory: Callable[[], Any] | None = None,
+                  segmenter_factory: Callable[[Any], Any] | None = None,
                   planning_factory: Callable[[], Any] | None = None) -> Backends:
     """The run's backends from config; any of them can be given instead (fault injection, other models)."""
     from roboseg.perception.discovery import make_discoverer

@@ -45,6 +45,15 @@ def write_json_atomic(path: str | Path, data) -> Path:
     return path
 
 
+def judge_parts(request, targets, discovery) -> list[str]:
+    """The part names part success is judged against: the request's (a trial plan's target), else the resolved
+    target parts under their library names where the discoverer rephrased them."""
+    if request.judge_parts:
+        return list(request.judge_parts)
+    truth = getattr(discovery, "ground_truth", None) or {}
+    return [truth.get(t, t) for t in (targets or [])]
+
+
 def _map_summary(m) -> dict | None:
     if m is None:
         return None
@@ -100,7 +109,7 @@ def assemble_result(ctx, data: dict, *, status: str | None = None, failure_reaso
         "profile": ctx.cfg.profile,
         "simulated": bool(ctx.cell.simulated),
         "target_parts": list(data.get("targets") or []),
-        "judge_parts": list(req.judge_parts) if req.judge_parts else list(data.get("targets") or []),
+        "judge_parts": judge_parts(req, data.get("targets"), data.get("discovery")),
         "selected_grasp": selected,
         "attempts": [a.to_dict() for a in attempts],
         "n_attempts": len(attempts),

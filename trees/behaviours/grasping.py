@@ -14,6 +14,7 @@ from py_trees.common import Status
 
 from roboseg.errors import MotionPlanningError, SafetyStop
 from roboseg.runtime import grasping as rt
+from roboseg.runtime.results import judge_parts
 from trees import keys
 from trees.behaviours.base import JobBehaviour, RoboSegBehaviour
 
@@ -181,7 +182,7 @@ class ExecuteGrasp(_RecordsAttempts, JobBehaviour):
     """Open, move to the pre-grasp, approach, close, lift, hold, then place back and release (or release where it
     is when the lift did not hold). FAILURE only when the arm was stopped; the lift is judged by VerifyLift."""
 
-    READS = (keys.CANDIDATE, keys.MOTION, keys.TARGETS, keys.REQUEST, keys.ATTEMPTS)
+    READS = (keys.CANDIDATE, keys.MOTION, keys.TARGETS, keys.REQUEST, keys.ATTEMPTS, keys.DISCOVERY)
     WRITES = (keys.EXECUTION, keys.ATTEMPTS)
     STAGE = "execution"
     MOVES_ARM = True
@@ -191,7 +192,7 @@ class ExecuteGrasp(_RecordsAttempts, JobBehaviour):
         ctx = self.ctx
         motion = self.get(keys.MOTION)
         req = self.get(keys.REQUEST)
-        judge = req.judge_parts if req.judge_parts else list(self.get(keys.TARGETS, []) or [])
+        judge = judge_parts(req, self.get(keys.TARGETS, []), self.get(keys.DISCOVERY))
         exe_cfg = ctx.cfg.motion.execution
 
         def work(job):

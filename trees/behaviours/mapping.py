@@ -26,7 +26,7 @@ class StartMapper(JobBehaviour):
     pose_source: None = ``mapper.pose_source``; ``kinematic`` for the fallback branch, which first stops (and
     discards) the service of the failed branch and scans again with fresh maps."""
 
-    READS = (keys.PARTS,)
+    READS = (keys.PARTS, keys.DISCOVERY)
     WRITES = (keys.MAPPER_STATUS,)
     STAGE = "mapping"
     WORKER = "compute"
@@ -39,6 +39,7 @@ class StartMapper(JobBehaviour):
     def start(self):
         ctx = self.ctx
         parts = list(self.get(keys.PARTS))
+        discovery = self.get(keys.DISCOVERY)
         old = ctx.mapper
         if old is not None and self.pose_source is None:  # a second round reuses the running service
             return self.succeed("mapper already running")
@@ -48,7 +49,7 @@ class StartMapper(JobBehaviour):
                 job.report("stopping the previous mapper")
                 old.stop()
             job.report(f"loading the {ctx.cfg.perception.segmenter.backend} segmenter")
-            seg = rt.KeyframeRecorder(ctx.backends.make_segmenter())
+            seg = rt.KeyframeRecorder(ctx.backends.make_segmenter(discovery))
             mapper = rt.make_mapper(ctx.cfg, parts, seg, pose_source=self.pose_source)
             mapper.start()
             return seg, mapper
