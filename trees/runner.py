@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import threading
 import time
 from typing import TextIO
 
@@ -25,6 +26,8 @@ log = logging.getLogger(__name__)
 INTERRUPT_GRACE_S = 30.0
 # A running behaviour's feedback is printed again at most this often (s).
 PROGRESS_REPEAT_S = 3.0
+# The live tree picture is redrawn at most this often (s).
+LIVE_PICTURE_PERIOD_S = 2.0
 
 
 class _ArmStopper:
@@ -77,11 +80,68 @@ class Progress:
             print(py_trees.display.unicode_tree(self.root, show_status=True), file=self.stream, flush=True)
 
 
+class LiveTreePicture:
+    """Redraws ``path`` (an SVG of the tree coloured by status) in a background thread whenever statuses changed,
+    at most every ``period_s``: open it in a browser to watch the run."""
+
+    def __init__(self, root: py_trees.behaviour.Behaviour, path, period_s: float = LIVE_PICTURE_PERIOD_S):
+        from trees.render import structure
+
+        self.root, self.path, self.period_s = root, path, period_s
+        self.nodes = structure(root)
+        self._latest = None
+        self._last_drawn = None
+        self._cv = threading.Condition()
+        self._stop = False
+        self._thread = threading.Thread(target=self._loop, name="roboseg-live-tree", daemon=True)
+        self._thread.start()
+
+    def update(self) -> None:
+        from trees.render import statuses
+
+        st = statuses(self.root)
+        key = tuple((k, v[0]) for k, v in sorted(st.items()))
+        with self._cv:
+            if key != self._last_drawn:
+                self._latest = (key, st)
+                self._cv.notify()
+
+    def _loop(self) -> None:
+        from trees.render import render
+
+        while True:
+            with self._cv:
+                while self._latest is None and not self._stop:
+                    self._cv.wait()
+                if self._latest is None:
+                    return
+                key, st = self._latest
+                self._latest = None
+            try:
+                render(self.nodes, self.path, "svg", st, title="RoboSeg task tree (live)")
+                self._last_drawn = key
+            except Exception as exc:  # noqa: BLE001 - a missing graphviz must not stop a run
+                log.warning("live tree picture: %s", exc)
+                return
+            with self._cv:  # rate limit, but wake up at once on close
+                if not self._stop:
+                    self._cv.wait(self.period_s)
+
+    def close(self) -> None:
+        """Stop redrawing; the picture is left showing the last tick."""
+        self.update()
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(5.0)
+
+
 class TreeRunner:
     """Set the tree up (devices connect there), then tick it every ``period_s`` until it ends."""
 
     def __init__(self, root: py_trees.behaviour.Behaviour, ctx, *, period_s: float, tick_log: TickLog | None = None,
-                 progress: Progress | None = None):
+                 progress: Progress | None = None, live: LiveTreePicture | None = None):
+        self.live = live
         self.root = root
         self.ctx = ctx
         self.period_s = period_s
@@ -105,6 +165,8 @@ class TreeRunner:
                 self.ticks += 1
                 if self.progress is not None:
                     self.progress.update()
+                if self.live is not None:
+                    self.live.update()
                 if self.root.status in (Status.SUCCESS, Status.FAILURE):
                     break
                 if guard.interrupted and self.interrupted_at is None:

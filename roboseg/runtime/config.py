@@ -71,6 +71,8 @@ class RunConfig(Section):
     settle_after_stop_s: float = Field(0.5, ge=0.0, description="after a stop, hold the arm this long before the "
                                                                 "run folder is closed [s]")
     record_ticks: bool = Field(True, description="write ticks.jsonl (every tick's statuses and feedback)")
+    live_tree_picture: bool = Field(True, description="keep tree_live.svg (the tree coloured by status) up to date "
+                                                      "while the run ticks")
     reuse_map: str | None = Field(
         None, description="skip the scan and grasp on this map folder, exported by an earlier run of the same object "
                           "and seed (debugging the grasp stages); a reused map cannot be extended, so coverage "

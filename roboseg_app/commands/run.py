@@ -25,6 +25,7 @@ CONFIG_FILE = "config.yaml"
 TICKS_FILE = "ticks.jsonl"
 TREE_FILE = "tree.svg"
 TREE_FINAL_FILE = "tree_final.svg"
+TREE_LIVE_FILE = "tree_live.svg"
 # The arm counts as at rest (stopped) when no joint moves faster than this [rad/s].
 ARM_REST_SPEED_RAD_S = 0.01
 LOG_FORMAT = "%(asctime)s.%(msecs)03d %(levelname)-7s %(threadName)s %(name)s: %(message)s"
@@ -95,7 +96,7 @@ def execute_run(cfg, request, out_dir: str | Path, *, backend_overrides: dict | 
     from trees import keys
     from trees.builder import build_task_tree
     from trees.render import TickLog, render
-    from trees.runner import Progress, TreeRunner
+    from trees.runner import LiveTreePicture, Progress, TreeRunner
 
     out = Path(out_dir)
     if (out / RESULT_FILE).exists():
@@ -128,7 +129,9 @@ def execute_run(cfg, request, out_dir: str | Path, *, backend_overrides: dict | 
             log.warning("could not draw %s: %s", TREE_FILE, exc)
         tick_log = TickLog(out / TICKS_FILE, root) if cfg.run.record_ticks else None
         progress = Progress(root, progress_stream, show_tree=show_tree) if progress_stream is not False else None
-        runner = TreeRunner(root, ctx, period_s=cfg.run.tick_period_s, tick_log=tick_log, progress=progress)
+        live = LiveTreePicture(root, out / TREE_LIVE_FILE) if cfg.run.live_tree_picture else None
+        runner = TreeRunner(root, ctx, period_s=cfg.run.tick_period_s, tick_log=tick_log, progress=progress,
+                            live=live)
         runner.setup()
         final = runner.run()
         status = "interrupted" if ctx.stop_flag.is_set() else ("success" if final.value == "SUCCESS" else "failure")
@@ -207,6 +210,8 @@ def _finalise(ctx, out: Path, tick_log, runner, status: str, error_text: str | N
     result["arm_speed_rad_s"] = None if speed is None else round(speed, 5)
     result["arm_at_rest"] = None if speed is None else bool(speed < ARM_REST_SPEED_RAD_S)
     write_json_atomic(out / RESULT_FILE, result)
+    if runner is not None and runner.live is not None:
+        runner.live.close()
     if tick_log is not None:
         tick_log.end(status=result["status"], success=result["success"], ticks=result["ticks"],
                      failure_reason=result["failure_reason"])
