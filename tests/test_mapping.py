@@ -21,7 +21,7 @@ SEG_NOISE = SimSegmenterConfig(boundary_jitter_px=1, shift_px=0.5)
 
 
 def _cfg(**kw) -> MapperConfig:
-    base = {"voting": {"pixel_stride": 1}, "keyframes": {"interval_frames": 3}}
+    base = {"voting": {"pixel_stride": 1}, "keyframes": {"interval_frames": 3}, "tsdf": {"integration_scale": 1.0}}
     for k, v in kw.items():
         base.setdefault(k, {}).update(v) if isinstance(v, dict) else base.__setitem__(k, v)
     return MapperConfig.model_validate(base)
@@ -77,8 +77,10 @@ def test_top3_beats_last_label_wins_under_noise():
 @pytest.mark.parametrize("source", ["odometry", "fused"])
 def test_odometry_pose_sources_map_as_well_as_kinematic(source):
     _, mk, _ = _map("pot", _cfg(pose_source="kinematic"), hand_eye_error=True)
-    res, mo, _ = _map("pot", _cfg(pose_source=source, odometry={"scale": 1.0, "iterations": [6, 3]}),
-                      hand_eye_error=True)
+    # 36 views around a full circle: 10 deg between frames, so every frame is a reference; the synthetic
+    # checker texture has no moving shadows, so the intensity term helps here.
+    odo = {"scale": 1.0, "iterations": [6, 3], "reference_interval": 1, "method": "hybrid"}
+    res, mo, _ = _map("pot", _cfg(pose_source=source, odometry=odo), hand_eye_error=True)
     assert res.status.odometry_accepted > N_FRAMES // 2
     assert mo["accuracy_mm"] < mk["accuracy_mm"] + 0.5
     assert mo["miou"] > mk["miou"] - 0.05

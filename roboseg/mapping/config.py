@@ -26,6 +26,9 @@ class TSDFConfig(Section):
     truncation_m: float = Field(0.012, gt=0, description="signed-distance truncation (>= 2 voxels) [m]")
     block_resolution: int = Field(8, ge=4, le=32, description="voxels per block edge (8: 24 mm blocks at 3 mm) [-]")
     block_count: int = Field(6000, ge=100, description="initial block capacity of the hash map (grows on demand) [-]")
+    integration_scale: float = Field(0.5, gt=0.1, le=1.0, description="depth/colour scale fused into the TSDF "
+                                                                      "(0.5: 320x240; a 640x480 pixel is ~0.6 mm "
+                                                                      "at 0.35 m, well below a voxel) [-]")
     depth_min_m: float = Field(0.15, ge=0, description="closer depth is ignored [m]")
     depth_max_m: float = Field(1.0, gt=0, description="farther depth is ignored [m]")
     crop_box_m: tuple[float, float, float, float, float, float] = Field(
@@ -50,22 +53,24 @@ class TSDFConfig(Section):
 class OdometryConfig(Section):
     """RGB-D odometry of the geometry stream (pose sources ``odometry`` and ``fused``)."""
 
-    scale: float = Field(0.5, gt=0.05, le=1.0, description="image scale the odometry runs at (0.5: 320x240) [-]")
-    iterations: tuple[int, ...] = Field((6, 4, 2), min_length=1, max_length=4,
+    scale: float = Field(0.25, gt=0.05, le=1.0, description="image scale the odometry runs at (0.25: 160x120) [-]")
+    iterations: tuple[int, ...] = Field((4, 2), min_length=1, max_length=4,
                                         description="Gauss-Newton iterations per pyramid level, coarse to fine (the "
                                                     "finest level is the odometry image itself) [-]")
     method: Literal["hybrid", "point_to_plane", "intensity"] = Field(
-        "hybrid", description="Open3D odometry loss (hybrid = depth + intensity)")
-    reference_interval: int = Field(1, ge=1, description="frames between reference-frame updates [-]")
+        "point_to_plane", description="Open3D odometry loss: point_to_plane (depth only: immune to the arm's "
+                                      "moving shadow), hybrid (depth + intensity) or intensity")
+    reference_interval: int = Field(5, ge=1, description="frames between reference-frame updates (fewer chained "
+                                                         "solves, less drift) [-]")
     depth_outlier_m: float = Field(0.02, gt=0, description="depth association threshold [m]")
     depth_huber_m: float = Field(0.01, gt=0, description="Huber delta of the depth residual [m]")
     intensity_huber: float = Field(0.1, gt=0, description="Huber delta of the intensity residual [0..1 intensity]")
     min_fitness: float = Field(0.3, ge=0, le=1, description="min share of associated pixels to trust a result [-]")
-    max_correction_m: float = Field(0.01, gt=0, description="fused: reject a pose that differs from the kinematic "
-                                                            "prior by more than this translation [m]")
-    max_correction_deg: float = Field(2.0, gt=0, description="fused: ... or by more than this rotation [deg]")
-    anchor_gain: float = Field(0.05, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
-                                                             "difference removed per frame, bounding drift [-]")
+    max_correction_m: float = Field(0.005, gt=0, description="fused: reject a pose that differs from the kinematic "
+                                                             "prior by more than this translation [m]")
+    max_correction_deg: float = Field(1.0, gt=0, description="fused: ... or by more than this rotation [deg]")
+    anchor_gain: float = Field(0.2, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
+                                                            "difference removed per frame, bounding drift [-]")
 
 
 class KeyframeConfig(Section):

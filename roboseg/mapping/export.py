@@ -42,17 +42,26 @@ def render_map_picture(data: MapData, path: str | Path, *, title: str = "", rng_
         sel = np.random.default_rng(rng_seed).choice(len(pts), MAX_PICTURE_POINTS, replace=False)
         pts, ids = pts[sel], ids[sel]
     colours = instance_colours(data.instances)
+    n_unl = int(np.count_nonzero(ids == UNLABELLED))
+    lim = None
+    if len(pts):
+        # Frame the labelled object (stray unlabelled geometry, e.g. a robot link, would shrink it).
+        frame_pts = pts[ids != UNLABELLED] if np.count_nonzero(ids != UNLABELLED) >= 10 else pts
+        lo, hi = np.percentile(frame_pts, 0.5, axis=0), np.percentile(frame_pts, 99.5, axis=0)
+        c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2 * 1.1, 1e-3)
+        lim = (c - r, c + r)
+        inside = np.all((pts >= lim[0]) & (pts <= lim[1]), axis=1)  # 3D axes do not clip scatter points
+        pts, ids = pts[inside], ids[inside]
     rgb = np.array([colours.get(int(i), UNLABELLED_RGB) for i in ids]) if len(ids) else np.zeros((0, 3))
     fig = plt.figure(figsize=(11, 5.2), dpi=110)
     for k, (elev, azim, name) in enumerate(_VIEWS):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         if len(pts):
             ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=rgb, s=0.6, depthshade=False, linewidths=0)
-            lo, hi = pts.min(axis=0), pts.max(axis=0)
-            c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3)
-            ax.set_xlim(c[0] - r, c[0] + r)
-            ax.set_ylim(c[1] - r, c[1] + r)
-            ax.set_zlim(c[2] - r, c[2] + r)
+        if lim is not None:
+            ax.set_xlim(lim[0][0], lim[1][0])
+            ax.set_ylim(lim[0][1], lim[1][1])
+            ax.set_zlim(lim[0][2], lim[1][2])
         ax.view_init(elev=elev, azim=azim)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
@@ -61,7 +70,6 @@ def render_map_picture(data: MapData, path: str | Path, *, title: str = "", rng_
     handles = [plt.Line2D([], [], marker="o", ls="", color=colours[i],
                           label=f"{i}: {data.instances[i].part} ({data.instances[i].voxels} voxels)")
                for i in sorted(data.instances)]
-    n_unl = int(np.count_nonzero(ids == UNLABELLED))
     handles.append(plt.Line2D([], [], marker="o", ls="", color=UNLABELLED_RGB, label=f"unlabelled ({n_unl} pts)"))
     fig.legend(handles=handles, loc="lower center", ncol=min(4, len(handles)), fontsize=8, frameon=False)
     fig.suptitle(title or f"part-labelled map: {len(data)} points, {len(data.instances)} instances", fontsize=10)

@@ -38,7 +38,7 @@ from roboseg.geometry.transforms import Transform, rotation_angle
 from roboseg.mapping.config import MapperConfig
 from roboseg.mapping.io import InstanceInfo, MapData
 from roboseg.mapping.odometry import PoseTracker
-from roboseg.mapping.tsdf import TSDFVolume, depth_to_u16
+from roboseg.mapping.tsdf import TSDFVolume
 from roboseg.mapping.voting import VoxelVotes
 from roboseg.perception.segmenter import PartMask, Segmenter
 from roboseg.perception.sim_segmenter import ground_truth
@@ -46,6 +46,7 @@ from roboseg.perception.sim_segmenter import ground_truth
 log = logging.getLogger(__name__)
 
 _POLL_S = 0.05  # how often idle threads re-check the stop flag
+_MAX_TIMING_SAMPLES = 100_000  # per-frame / per-keyframe timings kept for benchmarks
 
 
 @dataclass
@@ -55,6 +56,7 @@ class Keyframe:
     frame: RGBDFrame
     T_base_cam: Transform
     number: int
+    selected_at: float = 0.0  # time.perf_counter() when the geometry stream picked it [s]
 
 
 @dataclass
@@ -127,7 +129,7 @@ class MapperService:
         self.votes = VoxelVotes(self.cfg.tsdf.voxel_size_m, v.top_k, v.min_overlap)
         self.tracker = PoseTracker(self.cfg.pose_source, self.cfg.odometry, self.cfg.tsdf.crop_box_m,
                                    self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m)
-        self._frames: collections.deque[RGBDFrame] = collections.deque()
+        self._frames: collections.deque[tuple[RGBDFrame, float]] = collections.deque()  # (frame, submit time)
         self._keyframes: collections.deque[Keyframe] = collections.deque()
         self._cv = threading.Condition()
         self._tsdf_lock = threading.Lock()
@@ -138,6 +140,11 @@ class MapperService:
         self._crash: tuple[str, BaseException, str] | None = None
         self._st = MapperStatus(pose_source=self.cfg.pose_source)
         self._pose_ms, self._integ_ms, self._seg_ms, self._vote_ms = _Mean(), _Mean(), _Mean(), _Mean()
+        #: Per-frame / per-keyframe timings (ms) and latencies (s), for benchmarks and reports.
+        self.timings: dict[str, collections.deque] = {
+            k: collections.deque(maxlen=_MAX_TIMING_SAMPLES)
+            for k in ("pose_ms", "integration_ms", "frame_latency_s", "segment_ms", "voting_ms",
+                      "keyframe_latency_s")}
         self._last_time: float | None = None
         self._last_index: int | None = None
         self._intrinsics = None
@@ -190,7 +197,7 @@ class MapperService:
                 self._st.frames_dropped += 1
                 self._warn(f"geometry stream behind: dropped the oldest queued frame "
                            f"({self._st.frames_dropped} so far)", level=logging.DEBUG)
-            self._frames.append(frame)
+            self._frames.append((frame, time.perf_counter()))
             self._cv.notify_all()
 
     def feed(self, camera, *, realtime: bool = False, max_frames: int | None = None) -> int:
@@ -312,10 +319,10 @@ class MapperService:
                     self._cv.wait(_POLL_S)
                 if self._stop.is_set():
                     return
-                frame = self._frames.popleft()
+                frame, submitted_at = self._frames.popleft()
                 self._geometry_busy = True
             try:
-                self._process_frame(frame)
+                self._process_frame(frame, submitted_at)
             finally:
                 with self._cv:
                     self._geometry_busy = False
@@ -340,7 +347,7 @@ class MapperService:
                     f"[{self.cfg.tsdf.depth_min_m}, {self.cfg.tsdf.depth_max_m}] m (empty or all-invalid depth)")
         return None
 
-    def _process_frame(self, frame: RGBDFrame) -> None:
+    def _process_frame(self, frame: RGBDFrame, submitted_at: float) -> None:
         problem = self._check_frame(frame)
         if problem is not None:
             with self._cv:
@@ -352,12 +359,15 @@ class MapperService:
         t0 = time.perf_counter()
         est = self.tracker.update(frame)
         t1 = time.perf_counter()
-        depth = depth_to_u16(frame.depth, self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m)
+        depth, colour, intr = self.tsdf.prepare(frame.depth, frame.colour, frame.intrinsics)
         with self._tsdf_lock:
-            self.tsdf.integrate(depth, frame.colour, frame.intrinsics, est.T_base_cam)
+            self.tsdf.integrate(depth, colour, intr, est.T_base_cam)
         t2 = time.perf_counter()
         self._pose_ms.add((t1 - t0) * 1e3)
         self._integ_ms.add((t2 - t1) * 1e3)
+        self.timings["pose_ms"].append((t1 - t0) * 1e3)
+        self.timings["integration_ms"].append((t2 - t1) * 1e3)
+        self.timings["frame_latency_s"].append(t2 - submitted_at)
         self.pose_log.append((frame.index, est.status, est.T_base_cam))
         with self._cv:
             self._st.frames_fused += 1
@@ -376,7 +386,7 @@ class MapperService:
         self._last_kf_pose = T
         with self._cv:
             self._st.keyframes_selected += 1
-            kf = Keyframe(frame, T, self._st.keyframes_selected - 1)
+            kf = Keyframe(frame, T, self._st.keyframes_selected - 1, time.perf_counter())
             if len(self._keyframes) >= kc.queue_size:
                 old = self._keyframes.popleft()
                 self._st.keyframes_dropped += 1
@@ -416,6 +426,7 @@ class MapperService:
             self._warn(f"segmenter failed on keyframe {kf.number} (frame {kf.frame.index}): {exc!r}; skipped")
             return None
         self._seg_ms.add((time.perf_counter() - t0) * 1e3)
+        self.timings["segment_ms"].append((time.perf_counter() - t0) * 1e3)
         return list(masks or [])
 
     def _process_keyframe(self, kf: Keyframe) -> None:
@@ -429,6 +440,8 @@ class MapperService:
         t0 = time.perf_counter()
         voted, skipped = self._vote(kf, masks)
         self._vote_ms.add((time.perf_counter() - t0) * 1e3)
+        self.timings["voting_ms"].append((time.perf_counter() - t0) * 1e3)
+        self.timings["keyframe_latency_s"].append(time.perf_counter() - kf.selected_at)
         self.keyframe_poses.append((kf.frame.index, kf.T_base_cam))
         with self._cv:
             self._st.keyframes_done += 1

@@ -52,11 +52,24 @@ class TSDFVolume:
         self._block_hi = np.floor(self.crop_hi / self.block_size_m).astype(np.int64)
         self.frames_integrated = 0
 
+    def prepare(self, depth_m: np.ndarray, colour: np.ndarray,
+                intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray, CameraIntrinsics]:
+        """Depth (m) and colour of a frame at ``integration_scale``: (uint16 depth at 0.1 mm, colour, intrinsics)."""
+        import cv2
+
+        s = self.cfg.integration_scale
+        if s != 1.0:
+            small = intrinsics.scaled(s)
+            size = (small.width, small.height)
+            depth_m = cv2.resize(np.nan_to_num(depth_m, nan=0.0, posinf=0.0), size, interpolation=cv2.INTER_NEAREST)
+            colour = cv2.resize(colour, size, interpolation=cv2.INTER_AREA)
+            intrinsics = small
+        return depth_to_u16(depth_m, self.cfg.depth_min_m, self.cfg.depth_max_m), colour, intrinsics
+
     def integrate(self, depth_u16: np.ndarray, colour: np.ndarray, intrinsics: CameraIntrinsics,
                   T_base_cam: Transform) -> int:
-        """Fuse one frame (depth uint16 at 0.1 mm, colour uint8 RGB) seen from ``T_base_cam``.
-
-        Returns the number of voxel blocks integrated (0 when the frame sees nothing inside the crop box).
+        """Fuse one frame (depth uint16 at 0.1 mm, colour uint8 RGB, as :meth:`prepare` gives) seen from
+        ``T_base_cam``. Returns the number of voxel blocks integrated (0 when nothing is inside the crop box).
         """
         o3d = self._o3d
         depth = o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(depth_u16)))

@@ -1,0 +1,212 @@
+"""Mapper benchmark: replay a recorded 640x480 scan at 30 FPS wall clock through the MapperService.
+
+``python -m benchmarks.mapper [--recording DIR] [--frames N]`` (default: records a mug scan with the twin into
+``out/bench/mapper_scan`` when none is given) measures, per pose source (kinematic / odometry / fused) and with
+the semantic stream on or off: geometry FPS (frames fused per second of wall time while the camera runs), frames
+dropped, pose (odometry) and integration ms per frame, frame latency, segmentation and voting ms per keyframe,
+keyframe latency, keyframes dropped, peak RSS. Results: ``benchmarks/results/mapper.json``.
+
+``python -m benchmarks.mapper --objects [--seed S]``: the per-object accuracy table (mIoU, F1@5mm, ... per pose
+source) on default simulated scans of every library object, written to ``benchmarks/results/mapper_objects.json``
+(scans are recorded under ``out/bench/scans`` when missing, then replayed with ``roboseg map --recording``
+semantics: every frame fused, the semantic stream drained).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import logging
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import stats_ms, write_results
+
+log = logging.getLogger("benchmarks.mapper")
+
+FPS = 30.0
+DEFAULT_SCAN_DIR = Path("out/bench/mapper_scan")
+DEFAULT_OBJECT_SCANS = Path("out/bench/scans")
+POSE_SOURCES = ("kinematic", "odometry", "fused")
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _record(obj: str, seed: int, out: Path) -> Path:
+    from roboseg.objects import load_object
+    from roboseg.sim.scan import run_sim_scan
+    from roboseg_app.config import load_config
+
+    if (out / "meta.json").exists():
+        return out
+    cfg = load_config("sim")
+    log.info("recording a scan of %s (seed %d) into %s", obj, seed, out)
+    run_sim_scan(load_object(name=obj), seed=seed, sim=cfg.sim, robot=cfg.robot, camera=cfg.camera, scan=cfg.scan,
+                 record_to=out)
+    return out
+
+
+def _load_frames(rec: Path, n: int | None):
+    from roboseg.scan.recording import RecordedCamera
+
+    cam = RecordedCamera(rec)
+    cam.connect()
+    frames = []
+    for f in cam.frames():
+        frames.append(f)
+        if n is not None and len(frames) >= n:
+            break
+    return cam.meta, frames
+
+
+def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dict:
+    """One wall-clock replay at 30 FPS; returns the measurements."""
+    from roboseg.mapping.config import MapperConfig
+    from roboseg.mapping.service import MapperService
+    from roboseg.perception.sim_segmenter import SimSegmenter
+
+    cfg = MapperConfig(pose_source=pose_source)
+    if not semantic:
+        cfg.keyframes.interval_frames = 10 ** 9
+        cfg.keyframes.motion_translation_m = 1e3
+        cfg.keyframes.motion_rotation_deg = 1e3
+    seg = SimSegmenter(part_names=meta["part_names"], seed=seed)
+    svc = MapperService(cfg, segmenter=seg, prompts=list(dict.fromkeys(meta["part_names"]))).start()
+    gc.collect()
+    t0 = time.perf_counter()
+    for n, f in enumerate(frames):
+        delay = t0 + n / FPS - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        svc.submit(f)  # live: never blocks, drops the oldest frame when the geometry stream falls behind
+    t_camera_done = time.perf_counter()
+    while True:  # geometry only: wait for the frame queue to empty
+        st = svc.status()
+        if st.frames_queued == 0 and st.frames_fused + st.frames_dropped + st.frames_skipped >= len(frames):
+            break
+        time.sleep(0.005)
+    t_geometry_done = time.perf_counter()
+    drained = svc.flush(120)
+    t_all_done = time.perf_counter()
+    data = svc.snapshot()
+    st = svc.stop()
+    tm = svc.timings
+    geometry_wall = t_geometry_done - t0
+    return {
+        "pose_source": pose_source,
+        "semantic_stream": semantic,
+        "frames": len(frames),
+        "camera_s": t_camera_done - t0,
+        "geometry_s": geometry_wall,
+        "geometry_fps": st.frames_fused / geometry_wall,
+        "frames_fused": st.frames_fused,
+        "frames_dropped": st.frames_dropped,
+        "frames_skipped": st.frames_skipped,
+        "pose_ms": stats_ms(np.asarray(tm["pose_ms"]) / 1e3),
+        "integration_ms": stats_ms(np.asarray(tm["integration_ms"]) / 1e3),
+        "geometry_ms_per_frame": stats_ms((np.asarray(tm["pose_ms"]) + np.asarray(tm["integration_ms"])) / 1e3),
+        "frame_latency": stats_ms(tm["frame_latency_s"]),
+        "keyframes_selected": st.keyframes_selected,
+        "keyframes_done": st.keyframes_done,
+        "keyframes_dropped": st.keyframes_dropped,
+        "segment_ms": stats_ms(np.asarray(tm["segment_ms"]) / 1e3),
+        "voting_ms": stats_ms(np.asarray(tm["voting_ms"]) / 1e3),
+        "keyframe_latency": stats_ms(tm["keyframe_latency_s"]),
+        "semantic_drain_s": t_all_done - t_geometry_done,
+        "drained": drained,
+        "odometry": {"accepted": st.odometry_accepted, "rejected": st.odometry_rejected,
+                     "failed": st.odometry_failed},
+        "map_points": len(data),
+        "instances": len(data.instances),
+        "tsdf_blocks": st.tsdf_blocks,
+        "peak_rss_mb": _peak_rss_mb(),
+    }
+
+
+def _load_avg() -> list[float]:
+    try:
+        return [round(v, 2) for v in __import__("os").getloadavg()]
+    except OSError:
+        return []
+
+
+def run_speed(args) -> None:
+    rec = Path(args.recording) if args.recording else _record("mug", 0, DEFAULT_SCAN_DIR)
+    meta, frames = _load_frames(rec, args.frames)
+    h, w = frames[0].depth.shape
+    log.info("replaying %d frames (%dx%d) of %s at %.0f FPS", len(frames), w, h, rec, FPS)
+    runs = []
+    for src in POSE_SOURCES:
+        for semantic in (True, False) if src == "fused" else (True,):
+            r = replay(frames, meta, src, semantic)
+            r["load_avg"] = _load_avg()
+            runs.append(r)
+            print(f"{src:9s} semantic={semantic!s:5s}: geometry {r['geometry_fps']:.1f} FPS, dropped "
+                  f"{r['frames_dropped']}, pose {r['pose_ms'].get('median_ms', 0):.1f} ms, integration "
+                  f"{r['integration_ms'].get('median_ms', 0):.1f} ms, voting {r['voting_ms'].get('median_ms', 0):.1f}"
+                  f" ms/keyframe, keyframes dropped {r['keyframes_dropped']}, peak RSS {r['peak_rss_mb']:.0f} MB")
+    write_results("mapper", {"recording": str(rec), "object": meta.get("object"), "resolution": [w, h],
+                             "fps": FPS, "runs": runs})
+
+
+def run_objects(args) -> None:
+    from roboseg.mapping.config import MapperConfig
+    from roboseg.mapping.pipeline import map_frames
+    from roboseg.metrics import evaluate_map, load_gt_surface
+    from roboseg.objects import list_objects
+    from roboseg.perception.sim_segmenter import SimSegmenter
+
+    table = []
+    objects = args.object or list_objects()
+    for obj in objects:
+        rec = _record(obj, args.seed, Path(args.scans) / f"{obj}_s{args.seed}")
+        meta, frames = _load_frames(rec, None)
+        gt = load_gt_surface(rec / "gt_surface.ply", meta["part_names"])
+        for src in POSE_SOURCES:
+            cfg = MapperConfig(pose_source=src)
+            seg = SimSegmenter(part_names=meta["part_names"], seed=args.seed)
+            res = map_frames(frames, cfg, seg, list(dict.fromkeys(meta["part_names"])))
+            m = evaluate_map(res.map, gt)
+            row = {"object": obj, "pose_source": src, "frames": len(frames),
+                   "hand_eye_error_m_rad": meta.get("hand_eye_error_m_rad"),
+                   **{k: m[k] for k in ("miou", "iou_per_part", "coverage_miou", "accuracy_mm", "completeness_mm",
+                                        "chamfer_mm", "f1_5mm", "f1_10mm", "instances_per_part")},
+                   "odometry_rejected": res.status.odometry_rejected, "odometry_failed": res.status.odometry_failed,
+                   "keyframes_done": res.status.keyframes_done, "wall_s": res.wall_s}
+            table.append(row)
+            print(f"{obj:18s} {src:9s} mIoU {m['miou']:.3f} cov {m['coverage_miou']:.3f} acc {m['accuracy_mm']:.2f} "
+                  f"comp {m['completeness_mm']:.2f} F1@5 {m['f1_5mm']:.3f} F1@10 {m['f1_10mm']:.3f} "
+                  f"inst {m['instances_per_part']}", flush=True)
+        del frames
+        gc.collect()
+    write_results("mapper_objects", {"seed": args.seed, "rows": table})
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.mapper", description=__doc__.splitlines()[0])
+    p.add_argument("--recording", help="recorded scan folder to replay (default: record a mug scan)")
+    p.add_argument("--frames", type=int, default=None, help="replay only the first N frames")
+    p.add_argument("--objects", action="store_true", help="per-object accuracy table instead of the speed replay")
+    p.add_argument("--object", action="append", help="with --objects: only these objects (repeatable)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scans", default=str(DEFAULT_OBJECT_SCANS), help="with --objects: folder of recorded scans")
+    args = p.parse_args([] if argv is None else argv)  # `python -m benchmarks` calls main() with no arguments
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
+                        datefmt="%H:%M:%S")
+    for noisy in ("roboseg.mapping", "roboseg.perception", "roboseg.scan"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    if args.objects:
+        run_objects(args)
+    else:
+        run_speed(args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(sys.argv[1:])
