@@ -24,8 +24,10 @@ class TSDFConfig(Section):
 
     voxel_size_m: float = Field(0.003, gt=0.0005, le=0.05, description="TSDF voxel edge [m]")
     truncation_m: float = Field(0.012, gt=0, description="signed-distance truncation (>= 2 voxels) [m]")
-    block_resolution: int = Field(8, ge=4, le=32, description="voxels per block edge (8: 24 mm blocks at 3 mm) [-]")
-    block_count: int = Field(6000, ge=100, description="initial block capacity of the hash map (grows on demand) [-]")
+    block_resolution: int = Field(4, ge=2, le=32, description="voxels per block edge (4: 12 mm blocks at 3 mm; "
+                                                              "fewer idle voxels around the surface than 8) [-]")
+    block_count: int = Field(40000, ge=100, description="initial block capacity of the hash map (grows on "
+                                                        "demand) [-]")
     integration_scale: float = Field(0.5, gt=0.1, le=1.0, description="depth/colour scale fused into the TSDF "
                                                                       "(0.5: 320x240; a 640x480 pixel is ~0.6 mm "
                                                                       "at 0.35 m, well below a voxel) [-]")
@@ -62,6 +64,8 @@ class OdometryConfig(Section):
                                       "moving shadow), hybrid (depth + intensity) or intensity")
     reference_interval: int = Field(5, ge=1, description="frames between reference-frame updates (fewer chained "
                                                          "solves, less drift) [-]")
+    solve_every: int = Field(2, ge=1, description="solve odometry on every n-th frame; in between, the last "
+                                                  "correction follows the kinematic motion [-]")
     depth_outlier_m: float = Field(0.02, gt=0, description="depth association threshold [m]")
     depth_huber_m: float = Field(0.01, gt=0, description="Huber delta of the depth residual [m]")
     intensity_huber: float = Field(0.1, gt=0, description="Huber delta of the intensity residual [0..1 intensity]")

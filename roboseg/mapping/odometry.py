@@ -42,7 +42,8 @@ class PoseEstimate:
     """The pose the geometry stream fuses a frame with, and how it was obtained.
 
     status: 'kinematic' (pose source kinematic, or first frame), 'odometry' (accepted), 'rejected' (fused gate:
-    fell back to kinematic), 'failed' (odometry did not solve: fell back to the seed).
+    fell back to kinematic), 'failed' (odometry did not solve: fell back to the seed), 'propagated' (no solve on
+    this frame: the reference's correction carried along the kinematic motion, see ``odometry.solve_every``).
     correction_m / correction_rad: difference between the result and the kinematic pose.
     """
 
@@ -77,6 +78,7 @@ class PoseTracker:
         self.rejected = 0
         self.failed = 0
         self.accepted = 0
+        self.propagated = 0
         self._ref: _OdometryImage | None = None
         self._since_ref = 0
         self._intr: CameraIntrinsics | None = None
@@ -148,6 +150,14 @@ class PoseTracker:
         # Seed: the kinematic motion since the reference, applied to the reference's estimated pose.
         rel_kin = ref.T_kin.inverse() @ T_kin
         seed = ref.T_est @ rel_kin
+        n = self._since_ref + 1
+        if n % self.cfg.solve_every != 0 and n < self.cfg.reference_interval:
+            # Between solves the reference's correction is carried along the kinematic motion.
+            self._since_ref = n
+            self.propagated += 1
+            dt, dr = _difference(seed, T_kin)
+            return PoseEstimate(seed.renamed("base", "cam"), "propagated", dt, dr,
+                                odometry_ms=(time.perf_counter() - t0) * 1e3)
         cur = self._prepare(frame, seed)
         status, fitness = "odometry", 0.0
         T = seed

@@ -82,6 +82,7 @@ class MapperStatus:
     odometry_accepted: int = 0
     odometry_rejected: int = 0
     odometry_failed: int = 0
+    odometry_propagated: int = 0
     instances: int = 0
     voxels_voted: int = 0
     tsdf_blocks: int = 0
@@ -270,6 +271,7 @@ class MapperService:
         st.odometry_accepted = self.tracker.accepted
         st.odometry_rejected = self.tracker.rejected
         st.odometry_failed = self.tracker.failed
+        st.odometry_propagated = self.tracker.propagated
         st.instances = len(self.votes.instances)
         st.voxels_voted = len(self.votes)
         st.tsdf_blocks = self.tsdf.num_blocks

@@ -3,7 +3,10 @@
 Integration is restricted to the voxel blocks inside the workspace crop box: the blocks a depth frame touches are
 computed by Open3D, those outside the box are discarded before integration, so the table and the room far from
 the object cost nothing (on a 640x480 tabletop frame this cut integration from ~13 ms to ~6 ms with 8^3-voxel
-blocks; 16^3 blocks cost 2-3x more for the same surface). Depth goes in as uint16 at 0.1 mm, colour as uint8.
+blocks; 16^3 blocks cost 2-3x more for the same surface, and 4^3 blocks touch half the voxels of 8^3 ones:
+~137k instead of ~285k per twin frame). Frames are fused at ``integration_scale`` (half resolution by default:
+the pixel footprint stays well below a voxel, and the block search costs a quarter). Depth goes in as uint16 at
+0.1 mm, colour as uint8.
 """
 
 from __future__ import annotations
