@@ -15,7 +15,8 @@ import sys
 from roboseg.errors import RoboSegError
 
 # Sub-command modules, in help order. A module that fails to import is a bug, not a missing feature.
-COMMAND_MODULES: list[str] = ["robot", "sim", "grasp", "discover", "resolve", "run", "trials", "tree", "calib", "map"]
+COMMAND_MODULES: list[str] = ["robot", "sim", "grasp", "discover", "resolve", "run", "trials", "tree", "calib", "map",
+                              "eval"]
 
 log = logging.getLogger("roboseg")
 
