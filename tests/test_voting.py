@@ -127,11 +127,14 @@ def test_background_and_labels_with_neighbours():
     assert (lab == NO_LABEL).all()  # background outvoted the one-off bleed
     body = v.label_points(pts)
     assert len(set(body.tolist())) == 1 and body[0] != NO_LABEL
-    # A point one voxel off the voted surface takes its neighbour's label; far away stays unlabelled.
-    off = pts[:5] + [0, 0, VOXEL]
-    assert (v.label_points(off) == body[0]).all()
-    assert (v.label_points(off, neighbour_lookup=False) == NO_LABEL).all()
-    assert (v.label_points(pts[:5] + [0, 0, 0.05]) == NO_LABEL).all()
+    # A point two voxels off the voted surface takes the nearest voted voxel's label within the search radius;
+    # beyond it, or without a radius, it stays unlabelled; near the bled (background-won) voxels it stays so.
+    off = pts[:5] + [0, 0, 2 * VOXEL]
+    assert (v.label_points(off, search_radius_m=3 * VOXEL) == body[0]).all()
+    assert (v.label_points(off) == NO_LABEL).all()
+    assert (v.label_points(pts[:5] + [0, 0, 0.05], search_radius_m=3 * VOXEL) == NO_LABEL).all()
+    assert (v.label_points(_patch([0.45, 0.1, 0.05 + 2 * VOXEL], half=0.002),
+                           search_radius_m=2.5 * VOXEL) == NO_LABEL).all()
     assert BACKGROUND_ID not in v.instances
 
 

@@ -70,9 +70,9 @@ class OdometryConfig(Section):
     depth_huber_m: float = Field(0.01, gt=0, description="Huber delta of the depth residual [m]")
     intensity_huber: float = Field(0.1, gt=0, description="Huber delta of the intensity residual [0..1 intensity]")
     min_fitness: float = Field(0.3, ge=0, le=1, description="min share of associated pixels to trust a result [-]")
-    max_correction_m: float = Field(0.005, gt=0, description="fused: reject a pose that differs from the kinematic "
+    max_correction_m: float = Field(0.005, gt=0, description="gate: reject a pose that differs from the kinematic "
                                                              "prior by more than this translation [m]")
-    max_correction_deg: float = Field(1.0, gt=0, description="fused: ... or by more than this rotation [deg]")
+    max_correction_deg: float = Field(1.0, gt=0, description="gate: ... or by more than this rotation [deg]")
     anchor_gain: float = Field(0.2, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
                                                             "difference removed per frame, bounding drift [-]")
 
@@ -103,8 +103,9 @@ class VotingConfig(Section):
                                                                       "share of the largest instance of the same "
                                                                       "part are dropped at export (leftovers of "
                                                                       "confusions) [-]")
-    neighbour_lookup: bool = Field(True, description="export: a point whose voxel has no votes takes the label "
-                                                     "of its best-voted 26-neighbour")
+    label_search_radius_m: float = Field(0.009, ge=0, description="export: a surface point whose voxel has no "
+                                                                  "votes takes the label of the nearest voted "
+                                                                  "voxel within this distance (0 = off) [m]")
 
 
 class MapperConfig(Section):

@@ -6,10 +6,11 @@ Pose sources (``mapper.pose_source``):
 - ``odometry``: Open3D tensor RGB-D odometry (``rgbd_odometry_multi_scale``) of the frame against a reference
   frame, initialised with the *kinematic* relative motion since that reference; the result is chained onto the
   reference's estimated pose. A failed solve (singular system, too few associations) falls back to the seed.
-- ``fused``: as ``odometry``, then gated against the kinematic prior: a pose differing from T_base_cam by more than
-  ``max_correction_m`` / ``max_correction_deg`` is rejected (counted) and the kinematic pose is used (which also
-  resets the chain); accepted poses are pulled towards the kinematic pose by ``anchor_gain`` per frame, so drift
-  stays bounded while frame-to-frame consistency comes from the images.
+  Gated against the kinematic prior: a pose differing from T_base_cam by more than ``max_correction_m`` /
+  ``max_correction_deg`` is rejected (counted), the kinematic pose is used and the chain restarts from it.
+- ``fused``: as ``odometry``, and every accepted pose is also pulled towards the kinematic pose by
+  ``anchor_gain`` (a complementary filter): frame-to-frame consistency from the images, no drift beyond the
+  kinematic error.
 
 Frame-to-frame rather than frame-to-model, chosen by measurement: on a synthetic tabletop scan (90 frames, pot on
 a textured table, 1.5 mm / 0.3 deg hand-eye error, 320x240 odometry) frame-to-model tracking against the TSDF
@@ -181,14 +182,13 @@ class PoseTracker:
             self.failed += 1
             T = seed
         dt, dr = _difference(T, T_kin)
-        if self.pose_source == "fused":
-            if dt > self.cfg.max_correction_m or dr > np.radians(self.cfg.max_correction_deg):
-                self.rejected += 1
-                log.debug("frame %d: odometry %.1f mm / %.2f deg from the kinematic prior: rejected",
-                          frame.index, dt * 1e3, np.degrees(dr))
-                status, T = "rejected", T_kin
-            elif self.cfg.anchor_gain > 0:
-                T = _towards(T, T_kin, self.cfg.anchor_gain)
+        if dt > self.cfg.max_correction_m or dr > np.radians(self.cfg.max_correction_deg):
+            self.rejected += 1
+            log.debug("frame %d: odometry %.1f mm / %.2f deg from the kinematic prior: rejected",
+                      frame.index, dt * 1e3, np.degrees(dr))
+            status, T = "rejected", T_kin
+        elif self.pose_source == "fused" and self.cfg.anchor_gain > 0:
+            T = _towards(T, T_kin, self.cfg.anchor_gain)
         if status == "odometry":
             self.accepted += 1
         T = T.renamed("base", "cam")

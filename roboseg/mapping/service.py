@@ -523,7 +523,7 @@ def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: M
     """Label TSDF surface points with the vote winners; instances winning too few voxels are dropped."""
     vc = cfg.voting
     dropped = votes.small_instances(vc.min_instance_voxels, vc.min_instance_fraction)
-    ids = votes.label_points(points, neighbour_lookup=vc.neighbour_lookup, exclude=dropped)
+    ids = votes.label_points(points, search_radius_m=vc.label_search_radius_m, exclude=dropped)
     voxels = votes.voxel_counts(dropped)
     instances = {i: InstanceInfo(i, inst.part, inst.votes, voxels.get(i, 0))
                  for i, inst in votes.instances.items() if i not in dropped}

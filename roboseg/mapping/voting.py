@@ -53,9 +53,6 @@ _BITS = 21
 _OFFSET = 1 << (_BITS - 1)
 _MASK = (1 << _BITS) - 1
 _MAX_COORD = _OFFSET - 1
-# The 26-neighbourhood (plus the centre first) of a voxel, for the export look-up.
-_NEIGHBOURS = np.array([(0, 0, 0)] + [(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
-                                      if (x, y, z) != (0, 0, 0)], dtype=np.int64)
 
 
 def pack_voxels(coords: np.ndarray) -> np.ndarray:
@@ -318,24 +315,32 @@ class VoxelVotes:
         none = (win_id == EMPTY_SLOT) | (win_count <= 0)
         return np.where(none, NO_LABEL, win_id), np.where(none, 0, win_count)
 
-    def label_points(self, points_base: np.ndarray, *, neighbour_lookup: bool = True,
+    def label_points(self, points_base: np.ndarray, *, search_radius_m: float = 0.0,
                      exclude: set[int] | frozenset = frozenset()) -> np.ndarray:
-        """Instance id per point (-1 unlabelled, background included). A point whose own voxel holds no votes
-        takes the winner of its best-voted 26-neighbour if ``neighbour_lookup``."""
+        """Instance id per point (-1 unlabelled, background included).
+
+        A point whose own voxel holds no (non-excluded) votes takes the winner of the nearest voted voxel within
+        ``search_radius_m`` (0: none). TSDF surface points can sit a few voxels from every voted voxel where a
+        surface was only closed by fusion (the unseen underside of a thin handle); they belong to the part
+        around them, or stay unlabelled when the nearest evidence is background.
+        """
+        from scipy.spatial import cKDTree
+
         p = np.asarray(points_base, dtype=np.float64).reshape(-1, 3)
         coords = np.round(p / self.voxel_size_m).astype(np.int64)
         win, cnt = self.winners(pack_voxels(coords), exclude)
-        if neighbour_lookup:
-            miss = np.nonzero(cnt == 0)[0]
-            if len(miss):
-                nb = (coords[miss, None, :] + _NEIGHBOURS[None, 1:, :]).reshape(-1, 3)
-                nwin, ncnt = self.winners(pack_voxels(nb), exclude)
-                nwin = nwin.reshape(len(miss), -1)
-                ncnt = ncnt.reshape(len(miss), -1)
-                best = ncnt.argmax(axis=1)
-                r = np.arange(len(miss))
-                ok = ncnt[r, best] > 0
-                win[miss[ok]] = nwin[r[ok], best[ok]]
+        miss = np.nonzero(cnt == 0)[0]
+        if search_radius_m > 0 and len(miss):
+            with self._lock:
+                rows = self._active_rows()
+                vox = self._map.key_tensor().numpy()[rows].astype(np.int64)
+            vwin, vcnt = self.winners(pack_voxels(vox), exclude)
+            voted = vcnt > 0
+            if voted.any():
+                tree = cKDTree(vox[voted] * self.voxel_size_m)
+                d, j = tree.query(p[miss], distance_upper_bound=search_radius_m)
+                ok = np.isfinite(d)
+                win[miss[ok]] = vwin[voted][j[ok]]
         return np.where(win == BACKGROUND_ID, NO_LABEL, win).astype(np.int32)
 
     def voxel_counts(self, exclude: set[int] | frozenset = frozenset()) -> dict[int, int]:
