@@ -32,7 +32,8 @@ def map_frames(frames: Iterable[RGBDFrame], cfg: MapperConfig, segmenter: Segmen
     realtime_fps: submit at this rate (wall clock) instead of as fast as possible.
     """
     t0 = time.perf_counter()
-    svc = MapperService(cfg, segmenter=segmenter, prompts=prompts).start()
+    # Replaying as fast as possible: nothing is dropped (deterministic); paced like a camera: live behaviour.
+    svc = MapperService(cfg, segmenter=segmenter, prompts=prompts, lossless=not realtime_fps).start()
     try:
         period = 1.0 / realtime_fps if realtime_fps else 0.0
         for n, frame in enumerate(frames):

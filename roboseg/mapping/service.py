@@ -119,8 +119,12 @@ class MapperService:
     ground-truth labels through :func:`roboseg.perception.sim_segmenter.ground_truth`). prompts: part names.
     """
 
-    def __init__(self, cfg: MapperConfig | None = None, *, segmenter: Segmenter, prompts: list[str]):
+    def __init__(self, cfg: MapperConfig | None = None, *, segmenter: Segmenter, prompts: list[str],
+                 lossless: bool = False):
         self.cfg = cfg or MapperConfig()
+        #: Offline replay: the geometry stream waits for room in the keyframe queue instead of dropping the
+        #: oldest keyframe, so the result does not depend on machine load. Never for a live camera.
+        self.lossless = bool(lossless)
         if not prompts or any(not isinstance(p, str) or not p.strip() for p in prompts):
             raise ValueError(f"the mapper needs a non-empty list of part names as prompts, got {prompts!r}")
         self.prompts = list(dict.fromkeys(prompts))
@@ -389,6 +393,8 @@ class MapperService:
         with self._cv:
             self._st.keyframes_selected += 1
             kf = Keyframe(frame, T, self._st.keyframes_selected - 1, time.perf_counter())
+            while self.lossless and len(self._keyframes) >= kc.queue_size and not self._stop.is_set():
+                self._cv.wait(_POLL_S)
             if len(self._keyframes) >= kc.queue_size:
                 old = self._keyframes.popleft()
                 self._st.keyframes_dropped += 1
@@ -406,6 +412,7 @@ class MapperService:
                     return
                 kf = self._keyframes.popleft()
                 self._semantic_busy = True
+                self._cv.notify_all()  # a lossless geometry stream may be waiting for room
             try:
                 self._process_keyframe(kf)
             finally:
