@@ -215,3 +215,23 @@ def test_plan_grasp_bad_inputs_are_results_not_crashes():
     assert ok.stats["n_candidates"] == 1 and ok.stats["coverage"] == 1.0
     empty = plan_grasp(pts, ids, names, ["mug body"], proposer=FixedProposer([]))
     assert empty.selection.reason is GraspFailure.NO_CANDIDATES
+
+
+def test_plan_grasp_proposes_near_the_labelled_parts_only():
+    """The map also holds scene the camera saw (robot links, clutter): proposals are made on the points near the
+    labelled parts' bounding box, assignment still sees the whole cloud."""
+    rng = np.random.default_rng(5)
+    g_body = make_grasp(origin=(0.45, 0.1, 0.05))
+    pts, ids = region_cloud(rng, g_body, [(0, 300)])
+    blob = rng.uniform([0.2, 0.0, 0.18], [0.22, 0.05, 0.2], (200, 3))  # unlabelled, 0.2 m away
+    seen = {}
+
+    class Recording(FixedProposer):
+        def propose(self, points, colours=None, *, normals=None, rng=None):
+            seen["points"] = np.asarray(points)
+            return super().propose(points)
+
+    plan = plan_grasp(np.concatenate([pts, blob]), np.concatenate([ids, np.full(200, -1)]), {0: "mug body"},
+                      ["mug body"], proposer=Recording([g_body]))
+    assert plan.ok and len(seen["points"]) == 300 and plan.stats["n_points_proposed_on"] == 300
+    assert plan.stats["n_points"] == 500

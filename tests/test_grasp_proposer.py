@@ -52,6 +52,84 @@ def test_antipodal_on_library_objects(clouds, name):
         assert not points_inside_object(c.spec, T_obj_base.apply(fingers), tol=0.0).any()
 
 
+@pytest.mark.parametrize("name, at_least", [("kitchen_knife", 15), ("screwdriver", 20)])
+def test_antipodal_on_flat_lying_tools(name, at_least):
+    """Flat-lying tools: the knife's handle flanks sit below the table clearance of a top-down grasp (lifted
+    contact lines), the screwdriver's hexagonal handle has no antipodal normals across it (level axes clamped at
+    its edges). Both get candidates on every part with fingertips above the table. The knife only allows top-down
+    grasps with the shallowest insertion along its 115 mm handle (and the blade's first centimetres), so the NMS
+    leaves fewer distinct ones than the 20 of larger objects."""
+    c = labelled_object_cloud(get_object(name), 15000, np.random.default_rng(11))
+    cfg = GraspConfig()
+    p = make_proposer("antipodal", cfg)
+    grasps = PartIndex(c.points, c.instance_ids, c.part_of_instance, cfg.assignment).assign(
+        p.propose(c.points, rng=np.random.default_rng(0)))
+    assert len(grasps) >= at_least and coverage(grasps) >= 0.85
+    assert {g.instance_id for g in grasps} == {0, 1}
+    kinds = {g.meta["kind"] for g in grasps}
+    assert ("level" in kinds) if name == "screwdriver" else any(k.endswith("+lift") for k in kinds), kinds
+    for g in grasps:
+        tips = g.position + np.array([s * g.width_m / 2 * g.closing_axis for s in (-1, 1)])
+        assert tips[:, 2].min() >= cfg.table_z_m + cfg.antipodal.table_clearance_m - 1e-6
+
+
+def test_level_axes_clamp_a_hexagonal_bar_at_its_edges():
+    """A hexagonal bar lying on a flat: its side faces are 30 degrees off horizontal, outside the 25-degree
+    friction cone, so no normal-based pair runs level across it; level axes clamp it at its two side edges."""
+    from roboseg.grasping.antipodal import AntipodalProposer
+
+    rng = np.random.default_rng(0)
+    r, length = 0.016, 0.10
+    ang = np.arange(6) * np.pi / 3
+    corners = np.stack([r * np.cos(ang), r * np.sin(ang) + r * np.cos(np.pi / 6)], axis=1)  # (y, z), flat down
+    pts, nrm = [], []
+    for k in range(6):
+        a, b = corners[k], corners[(k + 1) % 6]
+        t = rng.uniform(0, 1, 1500)
+        x = rng.uniform(0, length, 1500)
+        yz = a + (b - a) * t[:, None]
+        edge = b - a
+        n = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)
+        n *= np.sign(np.dot(n, (a + b) / 2 - [0.0, r * np.cos(np.pi / 6)]))
+        pts.append(np.column_stack([x + 0.4, yz[:, 0], yz[:, 1]]))
+        nrm.append(np.tile([0.0, n[0], n[1]], (1500, 1)))
+    P = np.concatenate(pts)
+    N = np.concatenate(nrm)
+    prop = AntipodalProposer(GraspConfig())
+    seeds = np.arange(0, len(P), 7)
+    C, Y, W, cos_axis = prop._level(P, N, __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(P), seeds)
+    assert len(C) > 50
+    assert np.all(np.abs(Y[:, 2]) < 1e-9) and np.all(np.abs(Y[:, 1]) > 0.99)  # level, across the bar
+    # clamped at the side edges: the full width across the corners, at their height
+    assert np.median(W) == pytest.approx(2 * r, abs=0.002)
+    assert np.median(C[:, 2]) == pytest.approx(r * np.cos(np.pi / 6), abs=0.003)
+    assert np.all(cos_axis >= np.cos(GraspConfig().antipodal.friction_cone_rad))
+
+
+def test_nms_fill_up_and_torque_factor():
+    """NMS keeps distinct grasps; when fewer than min_candidates survive it refills with the smaller radius. The
+    torque factor lowers a grasp whose clamped bar lies along the torque axis."""
+    from roboseg.grasping.antipodal import AntipodalProposer
+
+    cfg = GraspConfig()
+    prop = AntipodalProposer(cfg)
+    n = 12
+    T = np.tile(np.eye(4), (n, 1, 1))
+    centres = np.column_stack([np.arange(n) * 0.007, np.zeros(n), np.zeros(n)])  # 7 mm apart along x
+    score = np.linspace(1.0, 0.5, n)
+    keep = prop._nms(T, centres, score)
+    assert len(keep) == n  # fewer than min_candidates at 10 mm: refilled at 5 mm, all 7 mm apart survive
+    assert keep == sorted(keep, key=lambda m: -score[m])
+    sparse = AntipodalProposer(GraspConfig.model_validate({"antipodal": {"min_candidates": 0}}))
+    assert len(sparse._nms(T, centres, score)) == 6  # every other one within 10 mm of a better one
+    # torque: centre of mass at the origin, grasp 0.12 m out along x; a bar along y (= the torque axis) rolls
+    P = np.zeros((1, 3))
+    C = np.array([[0.12, 0.0, 0.05], [0.12, 0.0, 0.05]])
+    bars = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    s = prop._torque_score(P, C, bars, np.ones(2))
+    assert s[0] == pytest.approx(1.0 - cfg.antipodal.torque_penalty) and s[1] == pytest.approx(1.0)
+
+
 def test_antipodal_deterministic_and_seeded(clouds):
     c = clouds["mug"]
     p = make_proposer("antipodal", GraspConfig())

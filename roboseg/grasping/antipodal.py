@@ -75,6 +75,10 @@ ESCAPE_DIRECTIONS = np.concatenate([_ESCAPE_AXES, -_ESCAPE_AXES]) / np.linalg.no
 ESCAPE_DIRECTIONS = ESCAPE_DIRECTIONS[np.argsort(-ESCAPE_DIRECTIONS[:, 2], kind="stable")]  # upwards first
 # Expected contact support: this fraction of a fully sampled finger pad counts as full support.
 SUPPORT_REFERENCE_FRACTION = 0.25
+# Closing axes within this angle of vertical start their approach directions along the clamped bar [rad]; a patch
+# counts as a bar above this elongation [-].
+VERTICAL_AXIS_RAD = np.radians(30.0)
+MIN_BAR_ELONGATION = 0.5
 # Lifted contact lines clear the table by this much more than the minimum [m].
 LIFT_SLACK_M = 0.0005
 # Axis kinds are short strings ("pair", "outer", "thin", "edge", "level", with "+lift" for lifted copies).
@@ -513,6 +517,13 @@ class AntipodalProposer(GraspProposer):
         degenerate = np.linalg.norm(e1, axis=1) < 1e-3
         alt = np.array([1.0, 0.0, 0.0])
         e1[degenerate] = alt - (Y[degenerate] @ alt)[:, None] * Y[degenerate]
+        # a (near-)vertical closing axis has no top-down approach: start the approaches along the clamped bar
+        # instead, so that one runs along it and one across it (along a pot's side handle, past its arms)
+        bar, elongation = self._bars(P, tree, C)
+        along_bar = bar - np.sum(bar * Y, axis=1)[:, None] * Y
+        use_bar = ((np.abs(Y[:, 2]) > np.cos(VERTICAL_AXIS_RAD)) & (elongation > MIN_BAR_ELONGATION)
+                   & (np.linalg.norm(along_bar, axis=1) > 0.5))
+        e1[use_bar] = along_bar[use_bar]
         e1 = _normalise(e1)
         e2 = np.cross(Y, e1)
 
@@ -611,8 +622,7 @@ class AntipodalProposer(GraspProposer):
         s_clear = min_gap / margin
         wts = np.asarray(a.weights, dtype=np.float64)
         wts = wts / wts.sum()
-        axes, at = np.unique(ki, return_inverse=True)  # the torque term is per axis: only the valid ones
-        s_torque = self._torque_score(P, tree, C[axes])[at]
+        s_torque = self._torque_score(P, C, bar, elongation)[ki]
         sc = (wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear) * s_torque
         T = frame_from_axes(xf, Y[ki], origin)
         keep = self._nms(T, C[ki], sc)
@@ -654,17 +664,10 @@ class AntipodalProposer(GraspProposer):
             ok &= np.bincount(f[hit], minlength=F) == 0
         return ok
 
-    def _torque_score(self, P, tree, C) -> np.ndarray:
-        """Resistance to the weight's torque about an off-centre grasp, in [0, 1], per contact axis.
-
-        Lifting a grasp a horizontal lever ``l`` away from the centre of mass (the cloud centroid) loads the pads
-        with a torque about the horizontal axis t perpendicular to the lever. Flat pads clamping a bar resist a
-        torque across the bar through the pressure along the clamped length, but hardly one about the bar's own
-        axis: the bar rolls between them (a pot lifted by the middle of its side handle tips away; held by the
-        handle's arm, near where it meets the pot, it does not). The bar direction is the principal axis of the
-        surface within ``torque_radius_m`` of the contact centre, weighted by how elongated that patch is (flat or
-        bulky surfaces have no such axis). Score = 1 - |t . bar| * elongation * min(1, l / torque_lever_m).
-        """
+    def _bars(self, P, tree, C) -> tuple[np.ndarray, np.ndarray]:
+        """Local bar direction (unit (K, 3)) and elongation in [0, 1] of the surface within ``torque_radius_m`` of
+        each contact centre: its principal axis, and 1 - (second / first eigenvalue) of its scatter (0 for a flat
+        or bulky patch, near 1 for a handle's tube)."""
         a = self.cfg.antipodal
         K = len(C)
         k, j = _ball_pairs(tree, C, np.full(K, a.torque_radius_m))
@@ -677,14 +680,26 @@ class AntipodalProposer(GraspProposer):
             for c in range(r, 3):
                 cov[:, r, c] = cov[:, c, r] = np.bincount(k, weights=rel[:, r] * rel[:, c], minlength=K)
         evals, evecs = np.linalg.eigh(cov / np.maximum(cnt, 1.0)[:, None, None])  # ascending
-        bar = evecs[:, :, 2]
         elongation = np.where(cnt >= 3, 1.0 - evals[:, 1] / np.maximum(evals[:, 2], 1e-12), 0.0)
+        return evecs[:, :, 2], elongation
+
+    def _torque_score(self, P, C, bar, elongation) -> np.ndarray:
+        """Resistance to the weight's torque about an off-centre grasp, in [0, 1], per contact axis.
+
+        Lifting a grasp a horizontal lever ``l`` away from the centre of mass (the cloud centroid) loads the pads
+        with a torque about the horizontal axis t perpendicular to the lever. Flat pads clamping a bar resist a
+        torque across the bar through the pressure along the clamped length, but one about the bar's own axis only
+        by friction at the bar's radius: the bar rolls between them unless squeezed hard (a pot lifted by the
+        middle of its side handle tips away more easily than one held by the handle's arm). Score =
+        1 - torque_penalty * |t . bar| * elongation * min(1, l / torque_lever_m).
+        """
+        a = self.cfg.antipodal
         lever = C - P.mean(axis=0)
         lever[:, 2] = 0.0
         lever_len = np.linalg.norm(lever, axis=1)
         t = _normalise(np.cross([0.0, 0.0, 1.0], lever))
         roll = np.abs(np.sum(t * bar, axis=1)) * elongation * np.minimum(1.0, lever_len / a.torque_lever_m)
-        return np.clip(1.0 - roll, 0.0, 1.0)
+        return np.clip(1.0 - a.torque_penalty * roll, 0.0, 1.0)
 
     def _table_ok(self, C, Y, e1, e2, phis, depths, w_open) -> np.ndarray:
         """(n_phi, n_depth, K) True where every gripper box stays above the table plus clearance."""

@@ -100,6 +100,10 @@ class AntipodalConfig(Section):
                                      "however antipodal; centre of mass = cloud centroid) [-]")
     torque_lever_m: float = Field(0.05, gt=0.0, description="lever arm (grasp to cloud centroid, horizontal) at "
                                                             "which the torque term counts fully [m]")
+    torque_penalty: float = Field(0.5, ge=0.0, le=1.0,
+                                  description="how much a grasp whose clamped bar lies fully along the torque axis "
+                                              "loses (squeezed hard enough, friction at the bar's radius still "
+                                              "holds it) [-]")
     torque_radius_m: float = Field(0.015, gt=0.0, description="radius of the surface patch whose principal axis "
                                                               "is the clamped bar's direction (torque term) [m]")
 
@@ -152,6 +156,10 @@ class GraspConfig(Section):
     antipodal: AntipodalConfig = Field(default_factory=AntipodalConfig)
     anygrasp: AnyGraspConfig = Field(default_factory=AnyGraspConfig)
     assignment: AssignmentConfig = Field(default_factory=AssignmentConfig)
+    roi_margin_m: float = Field(0.05, gt=0.0,
+                                description="plan_grasp proposes on the points within this distance of the "
+                                            "labelled parts' bounding box only (the map also holds the table, "
+                                            "robot links and clutter the camera saw; inf: the whole cloud) [m]")
     picture_top_k: int = Field(20, ge=0, description="candidates drawn in the grasp picture [-]")
 
     @model_validator(mode="after")

@@ -115,6 +115,17 @@ def select_grasp(candidates: list[Grasp], target_parts: Iterable[str], *, known_
                            f"{tried[-1][1] if tried else 'n/a'})", targets, len(ranked), tried)
 
 
+def region_of_interest(points: np.ndarray, instance_ids: np.ndarray, margin_m: float) -> np.ndarray:
+    """(N,) mask of the points within ``margin_m`` of the axis-aligned bounding box of the labelled points (the
+    parts the map knows); everything when margin_m is infinite or nothing is labelled."""
+    labelled = instance_ids >= 0
+    if not np.isfinite(margin_m) or not labelled.any():
+        return np.ones(len(points), bool)
+    lo = points[labelled].min(axis=0) - margin_m
+    hi = points[labelled].max(axis=0) + margin_m
+    return np.all((points >= lo) & (points <= hi), axis=1)
+
+
 @dataclass
 class GraspPlan:
     """Candidates (part-assigned, best first), the selection and the statistics the reports need."""
@@ -160,8 +171,14 @@ def plan_grasp(points, instance_ids, part_of_instance: dict[int, str], target_pa
 
     proposer = proposer or make_proposer(None, cfg)
     stats["proposer"] = proposer.name
+    roi = region_of_interest(pts, ids, cfg.roi_margin_m)
+    stats["n_points_proposed_on"] = int(roi.sum())
+    if not roi.all():
+        log.info("proposing on the %d of %d points within %.3f m of the labelled parts' bounding box (the rest is "
+                 "other scene: robot, clutter)", int(roi.sum()), len(pts), cfg.roi_margin_m)
     t0 = time.perf_counter()
-    raw = proposer.propose(pts, colours, normals=normals, rng=rng)
+    raw = proposer.propose(pts[roi], None if colours is None else np.asarray(colours)[roi],
+                           normals=None if normals is None else np.asarray(normals)[roi], rng=rng)
     t1 = time.perf_counter()
     index = PartIndex(pts, ids, part_of_instance, cfg.assignment)
     candidates = sorted(index.assign(raw), key=lambda g: -g.score)

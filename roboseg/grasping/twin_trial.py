@@ -24,10 +24,16 @@ LIFT_HEIGHT_M = 0.10
 # A lift counts as held when the object rose at least this share of the lift.
 HELD_FRACTION = 0.8
 CARTESIAN_STEP_M = 0.01
-STEP_TIME_S = 0.04
+# Straight approach and lift at this TCP speed, the joint targets interpolated every control period with a velocity
+# feed-forward: a staircase of targets lets the position servos lag the path by centimetres, and a gripper off its
+# path sweeps into parts the plan kept clear of (a mug handle's upper bow) [m/s].
+TCP_SPEED_MPS = 0.05
 CLOSE_TIME_S = 1.2
 HOLD_TIME_S = 0.5
-CLOSE_FORCE_N = 40.0
+# Closing force limit [N]: a firm grip, 0.43 of a Robotiq 2F-85's 235 N. A 1.5 kg pot lifted by one side handle
+# (centre of mass ~0.14 m out) loads a 6 mm handle bar with ~2 N m; pads of friction 1.5 squeezing it resist
+# rolling with about 2 * mu * F * r = 2 * 1.5 * 100 N * 0.006 m = 1.8 N m, plus the pressure along any clamped arm.
+CLOSE_FORCE_N = 100.0
 # Extra opening before closing, beyond the grasp's own width, capped at the stroke [m].
 OPENING_MARGIN_M = 0.0
 
@@ -53,11 +59,25 @@ def _line(a: Transform, b: Transform, step_m: float) -> list[Transform]:
             for k in range(1, n + 1)]
 
 
+def _follow(twin, qs: list[np.ndarray]) -> None:
+    """Track the joint path ``qs`` (one configuration per ``CARTESIAN_STEP_M`` of TCP travel) at
+    ``TCP_SPEED_MPS``: targets interpolated every control period, with the segment's joint velocity fed forward."""
+    seg_time = CARTESIAN_STEP_M / TCP_SPEED_MPS
+    n = max(1, int(round(seg_time / twin.control_period)))
+    for q0, q1 in zip(qs[:-1], qs[1:]):
+        qd = (q1 - q0) / seg_time
+        for k in range(1, n + 1):
+            twin.set_arm_targets(q0 + (q1 - q0) * (k / n), qd)
+            twin.step_control()
+    twin.set_arm_targets(qs[-1])
+
+
 def execute_grasp(twin, robot, grasp: Grasp, part_index: int | None = None, *,
-                  tcp_behind_fingertips_m: float | None = None) -> TwinTrial:
+                  tcp_behind_fingertips_m: float | None = None, force_n: float = CLOSE_FORCE_N) -> TwinTrial:
     """Run ``grasp`` in ``twin`` (a ``roboseg.sim.twin.DigitalTwin``) with ``robot`` (a ``RobotModel``).
 
-    part_index: the object part the grasp should land on (checked against the pad contacts).
+    part_index: the object part the grasp should land on (checked against the pad contacts); force_n: closing
+    force limit [N].
     """
     from roboseg.sim.scene import GRIPPER_MAX_OPENING_M
 
@@ -82,17 +102,13 @@ def execute_grasp(twin, robot, grasp: Grasp, part_index: int | None = None, *,
     twin.set_gripper(min(GRIPPER_MAX_OPENING_M, grasp.width_m + OPENING_MARGIN_M))
     twin.set_arm_state(q)
     twin.step(0.3)
-    for qq in path_in:
-        twin.set_arm_targets(qq)
-        twin.step(STEP_TIME_S)
+    _follow(twin, [q] + path_in)
     twin.step(0.2)
     reached, rot_err = T_grasp.distance(twin.tcp_pose())
     moved = float(np.linalg.norm(twin.object_pose().translation - np.asarray(start_xyz)))
-    twin.set_gripper(0.0, force_n=CLOSE_FORCE_N)
+    twin.set_gripper(0.0, force_n=force_n)
     twin.step(CLOSE_TIME_S)
-    for qq in path_up:
-        twin.set_arm_targets(qq)
-        twin.step(STEP_TIME_S)
+    _follow(twin, [q_grasp] + path_up)
     twin.step(HOLD_TIME_S)
     rise = float(twin.object_pose().translation[2]) - z0
     contacts = twin.pad_contacts()
