@@ -527,15 +527,26 @@ class AntipodalProposer(GraspProposer):
         e1 = _normalise(e1)
         e2 = np.cross(Y, e1)
 
-        # --- grasped surface: points in the closing region (small neighbourhood of each contact centre)
-        radius = np.sqrt((Wp / 2.0 + tol) ** 2 + depths.max() ** 2 + h2 ** 2)
-        k_idx, j_idx = _ball_pairs(tree, C, radius)
+        # --- grasped surface near the two contacts: the points that can lie in a finger's contact band, from one
+        # small ball at each contact (on its own side of the contact centre, so nothing is counted twice)
+        band = max(tol, a.voxel_m)
+        radius = np.full(K, float(np.sqrt((band + tol) ** 2 + depths.max() ** 2 + h2 ** 2)))
+        ks, js, sides = [], [], []
+        for sign in (1.0, -1.0):
+            k, j = _ball_pairs(tree, C + Y * (sign * Wp / 2.0)[:, None], radius)
+            ks.append(k)
+            js.append(j)
+            sides.append(np.full(len(k), sign))
+        k_idx, j_idx, side = np.concatenate(ks), np.concatenate(js), np.concatenate(sides)
         rel = P[j_idx] - C[k_idx]
         yv = np.einsum("ij,ij->i", rel, Y[k_idx])
+        own = np.where(side > 0, yv > 0, yv <= 0)
+        k_idx, j_idx, rel, yv = k_idx[own], j_idx[own], rel[own], yv[own]
+        order = np.argsort(k_idx, kind="stable")  # grouped by axis, as one ball query per axis would give
+        k_idx, j_idx, rel, yv = k_idx[order], j_idx[order], rel[order], yv[order]
         av = np.einsum("ij,ij->i", rel, e1[k_idx])
         bv = np.einsum("ij,ij->i", rel, e2[k_idx])
         ny = np.abs(np.einsum("ij,ij->i", N[j_idx], Y[k_idx]))
-        band = max(tol, a.voxel_m)
         in_y = np.abs(yv) <= (Wp / 2.0 + tol)[k_idx]
         plus = in_y & (yv >= (Wp / 2.0 - band)[k_idx])
         minus = in_y & (yv <= -(Wp / 2.0 - band)[k_idx])
@@ -569,8 +580,21 @@ class AntipodalProposer(GraspProposer):
         contact_ok = (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points)
 
         # --- gripper as spheres (fingers, palm, wrist), checked against the cloud's distance field, only for the
-        # frames that clear the table and have contacts at both fingers (the costly part)
-        pi, di, ki = np.nonzero(table_ok & contact_ok)
+        # frames that clear the table and have contacts at both fingers (the costly part), and of those only the
+        # best frames_per_axis of each axis by their score so far (every axis keeps its chances, so small parts
+        # keep theirs)
+        antip0 = np.minimum(s_plus / np.maximum(n_plus, 1), s_minus / np.maximum(n_minus, 1))
+        antip0 = np.where(by_axis, 1.0, antip0)
+        prelim = np.where(table_ok & contact_ok, antip0 + np.minimum(s_plus, s_minus) / np.maximum(
+            a.min_contact_points, 1) * 1e-3, -np.inf)  # antipodality first, support breaks ties
+        flat = prelim.reshape(n_phi * n_d, K)
+        n_keep = min(a.frames_per_axis, flat.shape[0])
+        best = np.argpartition(-flat, n_keep - 1, axis=0)[:n_keep] if n_keep < flat.shape[0] else \
+            np.broadcast_to(np.arange(flat.shape[0])[:, None], flat.shape)
+        sel = np.zeros_like(flat, dtype=bool)
+        np.put_along_axis(sel, best, True, axis=0)
+        sel &= np.isfinite(flat)
+        pi, di, ki = np.nonzero(sel.reshape(n_phi, n_d, K))
         self.last_counts.update(frames=int(table_ok.size), table_clear=int(table_ok.sum()),
                                 contacts=int(contact_ok.sum()), checked=len(ki))
         if len(ki) == 0:

@@ -66,6 +66,10 @@ class AntipodalConfig(Section):
     max_lift_m: float = Field(0.012, ge=0.0, description="level contact lines too low for a top-down grasp over "
                                                          "the table are also tried up to this much higher [m]")
     approach_directions: int = Field(8, ge=1, description="approach directions tried around each contact axis [-]")
+    frames_per_axis: int = Field(8, ge=1, description="of the frames (approach direction x depth) of one contact "
+                                                      "axis that clear the table and touch at both fingers, only "
+                                                      "the best this many by antipodality go through the "
+                                                      "collision tests [-]")
     insertion_depths_m: tuple[float, ...] = Field((0.004, 0.010, 0.018),
                                                   description="how far the fingertips reach past the contact line "
                                                               "(half the closing-region depth) [m]")
