@@ -64,7 +64,7 @@ class Condition(Section):
 
     @property
     def label(self) -> str:
-        return self.name or f"{self.object_name}: {self.task}"
+        return self.name or f"{self.object_name.replace('_', ' ')}: {self.task}"
 
 
 class TrialPlan(Section):

@@ -29,7 +29,12 @@ def draw_chart(path: Path, rows: list[ConditionRow], title: str) -> Path:
         ax.barh(ys, [100 * v for v in vals], height=h, color=colour, label=name)
         for y, r, v in zip(ys, rows, vals):
             cnt = (r.physical, r.part, r.both)[k]
-            ax.text(100 * v + 1, y, f"{cnt}/{r.trials}", va="center", fontsize=7)
+            if r.trials:
+                ax.text(100 * v + 1, y, f"{cnt}/{r.trials}", va="center", fontsize=7)
+    for i, r in enumerate(rows):
+        if not r.trials:
+            ax.text(1, i, "no trial run" + (f" ({r.skipped} skipped)" if r.skipped else ""), va="center",
+                    fontsize=8, color="0.4", style="italic")
     ax.set_yticks(range(n))
     ax.set_yticklabels(["\n".join(textwrap.wrap(f"{r.condition}. {r.label}", LABEL_WRAP)) for r in rows],
                        fontsize=8)
