@@ -1,8 +1,10 @@
 """Execute a grasp in the digital twin, gripper only and kinematically: the acceptance check that proposals hold.
 
-The arm is set by IK (``RobotModel``) along a straight approach from a pre-grasp stand-off, the gripper closes
-with its force limit, the TCP lifts straight up, and the object's rise tells whether it held. No motion planning
-and no arm-collision check: this tests the grasp, not the path (that is the motion planner's job).
+The arm is set by IK (``RobotModel``) along a straight approach from a pre-grasp stand-off, tracked at
+``TCP_SPEED_MPS`` by the twin's position servos (targets interpolated every control period, velocity fed forward),
+the gripper closes with ``CLOSE_FORCE_N``, the TCP lifts straight up by ``LIFT_HEIGHT_M``, and the object's rise
+tells whether it held. No motion planning and no arm-collision check here: this tests the grasp, not the path
+(``reach_check`` offers the planner's IK + collision test as a feasibility callable for selection).
 Simulation only (MuJoCo twin); every call logs that it is simulated.
 """
 
