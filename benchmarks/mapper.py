@@ -78,6 +78,7 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
     seg = SimSegmenter(part_names=meta["part_names"], seed=seed)
     svc = MapperService(cfg, segmenter=seg, prompts=list(dict.fromkeys(meta["part_names"]))).start()
     gc.collect()
+    cpu0 = time.process_time()
     t0 = time.perf_counter()
     for n, f in enumerate(frames):
         delay = t0 + n / FPS - time.perf_counter()
@@ -91,6 +92,7 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
             break
         time.sleep(0.005)
     t_geometry_done = time.perf_counter()
+    cpu_geometry = time.process_time() - cpu0
     drained = svc.flush(120)
     t_all_done = time.perf_counter()
     data = svc.snapshot()
@@ -104,6 +106,9 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
         "camera_s": t_camera_done - t0,
         "geometry_s": geometry_wall,
         "geometry_fps": st.frames_fused / geometry_wall,
+        # CPU time of the whole process (all threads, both streams) while the camera ran, per frame: what an
+        # idle machine would need; wall-clock numbers above depend on the other jobs sharing the 2 cores.
+        "process_cpu_ms_per_frame": 1e3 * cpu_geometry / max(len(frames), 1),
         "frames_fused": st.frames_fused,
         "frames_dropped": st.frames_dropped,
         "frames_skipped": st.frames_skipped,
@@ -146,7 +151,8 @@ def run_speed(args) -> None:
             r = replay(frames, meta, src, semantic)
             r["load_avg"] = _load_avg()
             runs.append(r)
-            print(f"{src:9s} semantic={semantic!s:5s}: geometry {r['geometry_fps']:.1f} FPS, dropped "
+            print(f"{src:9s} semantic={semantic!s:5s}: geometry {r['geometry_fps']:.1f} FPS, CPU "
+                  f"{r['process_cpu_ms_per_frame']:.1f} ms/frame, load {r['load_avg'][:1]}, dropped "
                   f"{r['frames_dropped']}, pose {r['pose_ms'].get('median_ms', 0):.1f} ms, integration "
                   f"{r['integration_ms'].get('median_ms', 0):.1f} ms, voting {r['voting_ms'].get('median_ms', 0):.1f}"
                   f" ms/keyframe, keyframes dropped {r['keyframes_dropped']}, peak RSS {r['peak_rss_mb']:.0f} MB")

@@ -23,7 +23,9 @@ class TSDFConfig(Section):
     """Open3D tensor VoxelBlockGrid TSDF of the geometry stream."""
 
     voxel_size_m: float = Field(0.003, gt=0.0005, le=0.05, description="TSDF voxel edge [m]")
-    truncation_m: float = Field(0.012, gt=0, description="signed-distance truncation (>= 2 voxels) [m]")
+    truncation_m: float = Field(0.006, gt=0, description="signed-distance truncation (>= 2 voxels; thin walls "
+                                                         "need it short: 12 mm made phantom surfaces on pot walls) "
+                                                         "[m]")
     block_resolution: int = Field(4, ge=2, le=32, description="voxels per block edge (4: 12 mm blocks at 3 mm; "
                                                               "fewer idle voxels around the surface than 8) [-]")
     block_count: int = Field(40000, ge=100, description="initial block capacity of the hash map (grows on "
@@ -98,12 +100,14 @@ class VotingConfig(Section):
                                                    "when a voxel spans several pixels) [px]")
     background_votes: bool = Field(True, description="valid pixels outside every mask vote 'background', so "
                                                      "mask bleed onto other surfaces is outvoted")
+    background_margin_px: int = Field(24, ge=1, description="background votes come from pixels at most this far "
+                                                            "from a mask [px]")
     min_instance_voxels: int = Field(30, ge=0, description="instances winning fewer voxels are dropped at export [-]")
     min_instance_fraction: float = Field(0.2, ge=0, le=1, description="instances winning fewer voxels than this "
                                                                       "share of the largest instance of the same "
                                                                       "part are dropped at export (leftovers of "
                                                                       "confusions) [-]")
-    label_search_radius_m: float = Field(0.009, ge=0, description="export: a surface point whose voxel has no "
+    label_search_radius_m: float = Field(0.006, ge=0, description="export: a surface point whose voxel has no "
                                                                   "votes takes the label of the nearest voted "
                                                                   "voxel within this distance (0 = off) [m]")
 

@@ -102,6 +102,8 @@ class PoseTracker:
         v, u = np.mgrid[0:s.height, 0:s.width].astype(np.float32)
         self._rays = np.stack([(u - s.cx) / s.fx, (v - s.cy) / s.fy, np.ones_like(u)], axis=-1)
         self._K = o3d.core.Tensor(s.K)
+        self._blank = o3d.core.Tensor(np.zeros((s.height, s.width, 3), np.float32))
+        self._crop_lo32, self._crop_hi32 = self._crop_lo.astype(np.float32), self._crop_hi.astype(np.float32)
         self._criteria = [od.OdometryConvergenceCriteria(int(n)) for n in self.cfg.iterations]
         self._method = {"hybrid": od.Method.Hybrid, "point_to_plane": od.Method.PointToPlane,
                         "intensity": od.Method.Intensity}[self.cfg.method]
@@ -113,20 +115,25 @@ class PoseTracker:
 
         o3d = self._o3d
         s = self._small
-        depth = np.nan_to_num(frame.depth, nan=0.0, posinf=0.0)
-        colour = frame.colour
-        if (s.width, s.height) != (frame.intrinsics.width, frame.intrinsics.height):
+        depth, colour = frame.depth, frame.colour
+        resize = (s.width, s.height) != (frame.intrinsics.width, frame.intrinsics.height)
+        if resize:
             depth = cv2.resize(depth, (s.width, s.height), interpolation=cv2.INTER_NEAREST)
-            colour = cv2.resize(colour, (s.width, s.height), interpolation=cv2.INTER_AREA)
-        depth = np.where((depth >= self.depth_min_m) & (depth <= self.depth_max_m), depth, 0.0)
+        depth = np.nan_to_num(depth, nan=0.0, posinf=0.0)
+        depth = np.where((depth >= self.depth_min_m) & (depth <= self.depth_max_m), depth, 0.0).astype(np.float32)
         # Crop to the workspace with the kinematic pose (the crop only needs to be roughly right).
         T = frame.T_base_cam
         p = (self._rays * depth[..., None]) @ T.rotation.T.astype(np.float32) + T.translation.astype(np.float32)
-        inside = np.all((p >= self._crop_lo) & (p <= self._crop_hi), axis=-1)
-        depth = np.where(inside, depth, 0.0).astype(np.float32)
-        rgbd = o3d.t.geometry.RGBDImage(
-            o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(colour, dtype=np.float32) / 255.0)),
-            o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(depth))))
+        inside = np.all((p >= self._crop_lo32) & (p <= self._crop_hi32), axis=-1)
+        depth = np.where(inside, depth, np.float32(0.0))
+        if self.cfg.method == "point_to_plane":  # depth only: skip the colour conversion
+            col = self._blank
+        else:
+            if resize:
+                colour = cv2.resize(colour, (s.width, s.height), interpolation=cv2.INTER_AREA)
+            col = o3d.core.Tensor(np.ascontiguousarray(colour, dtype=np.float32) / np.float32(255.0))
+        rgbd = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(col),
+                                        o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(depth))))
         return _OdometryImage(rgbd, T_est, frame.T_base_cam, int(np.count_nonzero(depth)))
 
     # --- tracking -------------------------------------------------------------------------------------------

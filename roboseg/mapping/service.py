@@ -505,8 +505,13 @@ class MapperService:
                 continue
             entries.append((m.label, self.votes.voxel_keys(p[sel])))
         background = None
-        if vc.background_votes:
-            sel = valid & ~covered[::s, ::s]
+        if vc.background_votes and covered.any():
+            # Only near the masks: bleed and spurious blobs happen there; the far table needs no votes.
+            import cv2
+
+            r = vc.background_margin_px
+            near = cv2.dilate(covered.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).astype(bool)
+            sel = valid & (near & ~covered)[::s, ::s]
             if sel.any():
                 background = self.votes.voxel_keys(p[sel])
         if entries or background is not None:
@@ -529,7 +534,8 @@ def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: M
               meta: dict | None = None) -> MapData:
     """Label TSDF surface points with the vote winners; instances winning too few voxels are dropped."""
     vc = cfg.voting
-    dropped = votes.small_instances(vc.min_instance_voxels, vc.min_instance_fraction)
+    dropped = votes.small_instances(vc.min_instance_voxels, vc.min_instance_fraction,
+                                    min_z_m=TABLE_TOP_Z_M + cfg.table_margin_m)
     ids = votes.label_points(points, search_radius_m=vc.label_search_radius_m, exclude=dropped)
     voxels = votes.voxel_counts(dropped)
     instances = {i: InstanceInfo(i, inst.part, inst.votes, voxels.get(i, 0))
@@ -539,8 +545,8 @@ def build_map(points: np.ndarray, colours: np.ndarray, votes: VoxelVotes, cfg: M
     if missing:  # cannot happen unless the exclusion and the look-up disagree; never export unknown ids
         ids = np.where(np.isin(ids, list(missing)), -1, ids).astype(np.int32)
     if dropped:
-        log.info("map: dropped %d instance(s) winning fewer than %d voxels or %.0f%% of their part's largest "
-                 "instance: %s", len(dropped), vc.min_instance_voxels, 100 * vc.min_instance_fraction,
+        log.info("map: dropped %d instance(s) winning fewer than %d voxels above the table or %.0f%% of their "
+                 "part's largest instance: %s", len(dropped), vc.min_instance_voxels, 100 * vc.min_instance_fraction,
                  sorted(dropped))
     m = dict(meta or {})
     m.update({"pose_source": cfg.pose_source, "voxel_size_m": cfg.tsdf.voxel_size_m, "top_k": vc.top_k,

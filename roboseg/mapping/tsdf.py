@@ -64,7 +64,7 @@ class TSDFVolume:
         if s != 1.0:
             small = intrinsics.scaled(s)
             size = (small.width, small.height)
-            depth_m = cv2.resize(np.nan_to_num(depth_m, nan=0.0, posinf=0.0), size, interpolation=cv2.INTER_NEAREST)
+            depth_m = cv2.resize(depth_m, size, interpolation=cv2.INTER_NEAREST)  # NaN stays NaN: invalid
             colour = cv2.resize(colour, size, interpolation=cv2.INTER_AREA)
             intrinsics = small
         return depth_to_u16(depth_m, self.cfg.depth_min_m, self.cfg.depth_max_m), colour, intrinsics

@@ -343,10 +343,14 @@ class VoxelVotes:
                 win[miss[ok]] = vwin[voted][j[ok]]
         return np.where(win == BACKGROUND_ID, NO_LABEL, win).astype(np.int32)
 
-    def voxel_counts(self, exclude: set[int] | frozenset = frozenset()) -> dict[int, int]:
-        """Number of voxels each instance wins (background excluded)."""
+    def voxel_counts(self, exclude: set[int] | frozenset = frozenset(),
+                     min_z_m: float | None = None) -> dict[int, int]:
+        """Number of voxels each instance wins (background excluded); only voxels above ``min_z_m`` if given."""
         with self._lock:
             rows = self._active_rows()
+            if min_z_m is not None:
+                z = self._map.key_tensor().numpy()[rows, 2] * self.voxel_size_m
+                rows = rows[z > min_z_m]
             ids_all, counts_all = self._tables()
             ids, counts = ids_all[rows], counts_all[rows]
         if exclude:
@@ -360,13 +364,15 @@ class VoxelVotes:
         tally = np.bincount(win, minlength=self._next_id) if len(win) else np.zeros(self._next_id, np.int64)
         return {i: int(tally[i]) for i in self.instances}
 
-    def small_instances(self, min_voxels: int, min_fraction: float = 0.0) -> set[int]:
+    def small_instances(self, min_voxels: int, min_fraction: float = 0.0,
+                        min_z_m: float | None = None) -> set[int]:
         """Instances winning fewer than ``min_voxels`` voxels, or fewer than ``min_fraction`` of the voxels of the
-        largest instance of the same part (dropped at export). Iterated until stable, since dropping one can hand
+        largest instance of the same part (dropped at export), counting only voxels above ``min_z_m`` (the table
+        top: a spurious mask on the table is no object part). Iterated until stable, since dropping one can hand
         its voxels to another."""
         dropped: set[int] = set()
         while True:
-            counts = self.voxel_counts(dropped)
+            counts = self.voxel_counts(dropped, min_z_m)
             largest: dict[str, int] = {}
             for i, c in counts.items():
                 if i not in dropped:
