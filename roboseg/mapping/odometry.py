@@ -17,8 +17,16 @@ a textured table, 1.5 mm / 0.3 deg hand-eye error, 320x240 odometry) frame-to-mo
 ray cast had a mean pose error of 5-7 mm and a 2.9 mm map accuracy, frame-to-frame (hybrid) 2.9 mm and 2.05 mm
 (kinematic: 1.5 mm and 2.2 mm). Open3D 0.20's VoxelBlockGrid ray cast returns surfaces about half a voxel in front
 of the fused surface (1.5 mm at 3 mm voxels, 2.3 mm at 4 mm, 3.1 mm at 6 mm, measured at the true pose), and that
-bias feeds back through every tracked frame; it also needs a ~5-10 ms ray cast per frame that frame-to-frame
-does not. The images are cropped to the workspace and downscaled (``odometry.scale``) before the solve.
+bias feeds back through every tracked frame; it also needs a ray cast per frame that frame-to-frame does not.
+
+Defaults, also by measurement on twin scans (error of a point 0.35 m in front of the camera against the true
+pose, mean over the 469-frame mug scan; kinematic 1.50 mm): the twin's moving arm shadow breaks the intensity
+term (hybrid, ungated, reference every frame: 40 mm mean drift), point-to-plane chained every frame drifts too
+(35 mm), point-to-plane against a reference renewed every 5 frames stays at 2.5 mm; gated (5 mm / 1 deg) it is
+1.55 mm, fused (gain 0.2) 1.53 mm (kitchen knife, flat on the table: 2.21 / 1.81 mm; kinematic 1.50 mm). A
+constant hand-eye error cannot be removed by odometry, only the frame-to-frame jitter around it, so on the twin
+the image-based sources match the kinematic one rather than beat it. The images are cropped to the workspace
+and downscaled (``odometry.scale``) before the solve, which runs on every ``solve_every``-th frame.
 """
 
 from __future__ import annotations

@@ -10,11 +10,15 @@ Both streams share one coordinate frame (the robot base) and run concurrently in
   back-projects each mask's valid pixels with the keyframe's depth and estimated pose, and votes
   (:mod:`roboseg.mapping.voting`).
 
-Threads, not processes, by measurement: Open3D's integration and odometry and numpy's voting kernels release the
-GIL, and a thread shares the keyframe images and the vote table without copies; on the 2-core machine the
-geometry stream's per-frame cost was the same with the semantic thread busy as without it (see
-``benchmarks/mapper.py``). Bad input (empty or all-invalid depth, frames out of order, a segmenter exception, a
-mask of the wrong size) is logged, counted and skipped. A bug in a stream stops the service: its traceback is kept
+Threads, not processes: the per-frame work is in native kernels (Open3D integration and odometry, OpenCV,
+numpy) and a thread shares the keyframe images (~3 MB each at 640x480 with labels) and the vote table without
+copies or pickling. On the shared 2-core machine, geometry cost with a continuously busy semantic thread versus
+alone was within the run-to-run noise of the machine load (16-35 ms either way at load 7-8); the whole process
+needs ~12-16 ms of CPU per 640x480 frame with both streams running (``benchmarks/mapper.py``), so two threads
+on two cores keep up with 30 FPS when the cores are not taken by other jobs.
+
+Bad input (empty or all-invalid depth, frames out of order, a segmenter exception, a mask of the wrong size) is
+logged, counted and skipped. A bug in a stream stops the service: its traceback is kept
 in ``status().last_error`` and re-raised as :class:`MapperError` by ``submit``, ``flush`` and ``snapshot``.
 ``stop()`` returns within ``stop_timeout_s`` per stream even if the segmenter hangs (the threads are daemons).
 """
@@ -34,7 +38,7 @@ import numpy as np
 from roboseg.camera.frame import RGBDFrame
 from roboseg.cell import TABLE_TOP_Z_M
 from roboseg.errors import MapperError
-from roboseg.geometry.transforms import Transform, rotation_angle
+from roboseg.geometry.transforms import Transform
 from roboseg.mapping.config import MapperConfig
 from roboseg.mapping.io import InstanceInfo, MapData
 from roboseg.mapping.odometry import PoseTracker
