@@ -7,8 +7,10 @@ OBJECT ?= mug
 TASK ?= lift the mug by its handle
 SEED ?= 0
 OUT ?= out/run-$(OBJECT)-$(SEED)
+EVAL_PLAN ?= default
+EVAL_OUT ?= out/eval/$(notdir $(basename $(EVAL_PLAN)))
 
-.PHONY: setup run test bench clean
+.PHONY: setup run test bench eval clean
 
 setup: $(VENV)/.installed
 
@@ -24,6 +26,12 @@ run: setup
 
 test: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q tests
+
+# The evaluation suite (SPEC "Evaluation"): every experiment over the object library into one report,
+# $(EVAL_OUT)/report.html. EVAL_PLAN: default (under 30 min on a 2-core CPU) or quick (under 3 min), or a YAML path.
+# Every run scans afresh; `roboseg eval --reuse-scans` replays the recordings of an earlier run instead.
+eval: setup
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/roboseg eval $(EVAL_PLAN) --out $(EVAL_OUT)
 
 bench: setup
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m benchmarks

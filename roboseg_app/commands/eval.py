@@ -5,7 +5,8 @@ Runs the experiments of an evaluation plan (``roboseg_app/eval_plans/default.yam
 noise sweep, beside the segmenter's single-view mask IoU), geometry by pose source at the recorded and larger
 hand-eye errors, grasp indexing per object/task condition, a trial series, and the per-component runtime profile.
 Writes ``DIR/eval.json``, ``DIR/report.md`` and ``DIR/report.html`` with PNG plots next to it; the recorded scans
-stay in ``DIR/recordings`` (or ``--recordings``) and are reused by a later run with the same scan settings.
+stay in ``DIR/recordings`` (or ``--recordings``), and ``--reuse-scans`` replays those made with the same scan
+settings instead of scanning again.
 ``--report-only`` redraws the report of ``DIR`` from its ``eval.json``.
 """
 
@@ -50,9 +51,11 @@ def _handler(args) -> int:
         plan = _plan_path(args)
         out = Path(args.out) if args.out else DEFAULT_OUT_ROOT / plan.stem
         res = run_eval(plan, out, profile=getattr(args, "profile", None) or "sim", config_files=args.config,
-                       overrides=args.overrides, recordings=args.recordings, verbose=args.verbose)
+                       overrides=args.overrides, recordings=args.recordings, reuse_scans=args.reuse_scans,
+                       verbose=args.verbose)
     rep = res["report"]
     failed = [f"{r['object']} s{r['seed']}" for r in res["recordings"] if r.get("error")]
+    failed += [f"stage {k}" for k in res.get("stage_errors") or {}]
     print(f"evaluation {res['plan']['name']!r}: {len(res['recordings'])} recordings in {res.get('wall_s', 0):.0f} s"
           f"{'; FAILED: ' + ', '.join(failed) if failed else ''}")
     print(f"  report: {rep['html']}\n  tables: {rep['markdown']}\n  data:   {rep['json']}")
@@ -66,7 +69,8 @@ def register(sub) -> None:
                                                            "(default, quick); default: default")
     p.add_argument("--out", metavar="DIR", help="output folder (default: out/eval/<plan name>)")
     p.add_argument("--quick", action="store_true", help="the small CI plan (one object, tiny renders, < 3 min)")
-    p.add_argument("--recordings", metavar="DIR", help="folder of the recorded scans (default: DIR/recordings); "
-                                                       "scans with the same settings are reused")
+    p.add_argument("--recordings", metavar="DIR", help="folder of the recorded scans (default: DIR/recordings)")
+    p.add_argument("--reuse-scans", action="store_true", help="replay recordings made earlier with the same scan "
+                                                              "settings instead of scanning again")
     p.add_argument("--report-only", action="store_true", help="redraw the report of --out DIR from its eval.json")
     p.set_defaults(handler=_handler)

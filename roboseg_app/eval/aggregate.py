@@ -194,6 +194,8 @@ def trials(res: dict | None) -> tuple[list[Table], dict]:
                key="trials_failures")
     for reason, n in res["failure_reasons"].items():
         t2.add(reason, str(n))
+    if not res["failure_reasons"]:
+        t2.add("(none: every trial succeeded)", "0")
     t3 = Table("Every trial", ["condition", "repeat", "seed", "status", "physical", "part", "selected part",
                                "attempts", "duration [s]", "failure reason"], key="trials_all")
     for r in res["trials"]:

@@ -154,13 +154,13 @@ def _measure(spec: dict) -> dict:
 
     from roboseg.grasping import make_proposer, plan_grasp
     from roboseg.perception.sim_segmenter import SimSegmenter
-    from roboseg_app.config import RoboSegConfig
+    from roboseg_app.config import load_config
     from roboseg_app.eval.recordings import load_frames, rescale_frames
     from roboseg_app.eval.replay import replay_live, replay_offline
     from roboseg_app.eval.segmentation import base_noise
     from roboseg_app.eval.stats import _status_kb
 
-    cfg = RoboSegConfig.model_validate(spec["config"])
+    cfg = load_config(**spec["config"])
     meta, frames = load_frames(spec["recording"], spec["frames"])
     if spec.get("scale", 1.0) != 1.0:
         frames = rescale_frames(frames, spec["scale"])
@@ -173,7 +173,9 @@ def _measure(spec: dict) -> dict:
         rp = replay_live(frames, mcfg, seg, prompts, fps=spec["fps"])
     else:
         rp = replay_offline(frames, mcfg, seg, prompts)
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+    # VmHWM: this process's own peak (ru_maxrss would also count the parent's, inherited through fork)
+    hwm = _status_kb("VmHWM")
+    peak_mib = hwm / 1024 if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     st = rp.status
     bytes_per_block = mcfg.tsdf.block_resolution ** 3 * TSDF_BYTES_PER_VOXEL
     row = {"pose_source": spec["pose_source"], "frames": len(frames),
@@ -221,13 +223,14 @@ def _in_fresh_process(specs: list[dict]) -> list[dict]:
     return out
 
 
-def run_profile(plan, cfg, recordings: Path, work: Path) -> dict:
-    """The runtime profile of ``plan.profile`` with ``cfg`` (the profile's config)."""
+def run_profile(plan, cfg, recordings: Path, work: Path, *, config_args: dict, reuse_scans: bool = False) -> dict:
+    """The runtime profile of ``plan.profile`` with ``cfg`` (the profile's config, built by
+    ``load_config(**config_args)``, which the measuring processes repeat)."""
     from roboseg_app.eval.recordings import ensure_recording, read_meta
 
     pp = plan.profile
     out: dict = {"object": pp.object, "seed": pp.seed}
-    path, scan = ensure_recording(recordings, pp.object, pp.seed, cfg)
+    path, scan = ensure_recording(recordings, pp.object, pp.seed, cfg, reuse=reuse_scans)
     meta = read_meta(path)
     n = min(pp.frames, int(meta.get("n_frames", pp.frames)))
     w, h = cfg.camera.intrinsics.width, cfg.camera.intrinsics.height
@@ -235,7 +238,7 @@ def run_profile(plan, cfg, recordings: Path, work: Path) -> dict:
                resolution=[int(round(w * cfg.sim.render_scale)), int(round(h * cfg.sim.render_scale))])
     log.info("profile: render timing at scales %s", pp.resolution_scales)
     out["render"] = [_render_timing(cfg, s, pp.render_frames) for s in pp.resolution_scales]
-    base = {"recording": str(path), "seed": pp.seed, "config": cfg.model_dump(mode="json"), "work": str(work)}
+    base = {"recording": str(path), "seed": pp.seed, "config": config_args, "work": str(work)}
     log.info("profile: live replays at %.0f FPS (%s), %d voxel sizes, %d resolutions, each in a fresh process",
              pp.realtime_fps, ", ".join(pp.realtime_pose_sources), len(pp.voxel_sizes_m), len(pp.resolution_scales))
     live = [{**base, "kind": "live", "frames": n, "pose_source": src, "fps": pp.realtime_fps,

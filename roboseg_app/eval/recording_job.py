@@ -14,19 +14,21 @@ log = logging.getLogger(__name__)
 
 
 def evaluate_recording(job: dict) -> dict:
-    """job: ``object``, ``seed``, ``recordings`` (folder), ``plan`` (EvalPlan dump), ``config`` (RoboSegConfig dump).
+    """job: ``object``, ``seed``, ``recordings`` (folder), ``reuse_scans`` (bool), ``plan`` (EvalPlan dump),
+    ``config`` (keyword arguments of ``roboseg_app.config.load_config``: the config is rebuilt here, so a worker
+    never depends on another process's view of the config models).
 
     Returns ``{"object", "seed", "recording", "scan", "segmentation": [...], "geometry": [...], "grasping": [...],
     "wall_s"}``, or the same with ``error`` (and a traceback) when something failed.
     """
-    from roboseg_app.config import RoboSegConfig
+    from roboseg_app.config import load_config
     from roboseg_app.eval.plan import EvalPlan
 
     t0 = time.perf_counter()
     out = {"object": job["object"], "seed": job["seed"], "segmentation": [], "geometry": [], "grasping": []}
     try:
         plan = EvalPlan.model_validate(job["plan"])
-        cfg = RoboSegConfig.model_validate(job["config"])
+        cfg = load_config(**job["config"])
         _evaluate(out, job, plan, cfg)
     except Exception as exc:  # noqa: BLE001 - one failing recording is reported, the others go on
         log.exception("evaluation of %s seed %d failed", job["object"], job["seed"])
@@ -47,7 +49,7 @@ def _evaluate(out: dict, job: dict, plan, cfg) -> None:
     from roboseg_app.eval.segmentation import base_noise, run_segmentation
 
     obj, seed = job["object"], int(job["seed"])
-    path, scan = ensure_recording(job["recordings"], obj, seed, cfg)
+    path, scan = ensure_recording(job["recordings"], obj, seed, cfg, reuse=bool(job.get("reuse_scans")))
     out["recording"], out["scan"] = str(path), scan
     t = time.perf_counter()
     meta, frames = load_frames(path)

@@ -1,8 +1,10 @@
 """Scans of the evaluation: recorded once per (object, seed) in the twin, then replayed for every mapper variant.
 
-A recording folder (``roboseg.scan.recording``) is reused when its ``eval_scan.json`` names the same scan settings
-(the config sections that change what the camera sees), so a second ``roboseg eval`` into the same folder skips the
-expensive part. Two derived views of a recording, both documented in the report:
+With ``reuse``, a recording folder (``roboseg.scan.recording``) whose ``eval_scan.json`` names the same scan settings
+(the config sections that change what the camera sees) is replayed instead of scanned again, so a second
+``roboseg eval --reuse-scans`` skips the expensive part (the report says how many scans were reused).
+
+Two derived views of a recording, both documented in the report:
 
 - :func:`rescale_frames`: the frames at a lower image resolution (colour area-averaged, depth and labels nearest,
   intrinsics scaled) for the runtime growth curves.
@@ -44,8 +46,8 @@ def scan_key(cfg, obj: str, seed: int) -> dict:
     return {"object": obj, "seed": seed, "digest": hashlib.sha256(blob.encode()).hexdigest()[:16]}
 
 
-def ensure_recording(root: str | Path, obj: str, seed: int, cfg) -> tuple[Path, dict]:
-    """The recording of ``obj`` at ``seed`` under ``root`` (scanned now unless an identical one exists).
+def ensure_recording(root: str | Path, obj: str, seed: int, cfg, *, reuse: bool = False) -> tuple[Path, dict]:
+    """The recording of ``obj`` at ``seed`` under ``root``: scanned now, unless ``reuse`` and an identical one exists.
 
     Returns (folder, info) with info: ``reused`` (bool), ``scan_wall_s`` (s, 0 when reused), ``frames``.
     """
@@ -55,7 +57,7 @@ def ensure_recording(root: str | Path, obj: str, seed: int, cfg) -> tuple[Path, 
     path = Path(root) / recording_name(obj, seed)
     key = scan_key(cfg, obj, seed)
     key_file = path / SCAN_KEY_FILE
-    if key_file.exists() and (path / "meta.json").exists():
+    if reuse and key_file.exists() and (path / "meta.json").exists():
         try:
             old = json.loads(key_file.read_text())
         except json.JSONDecodeError:

@@ -58,8 +58,8 @@ def _finish(svc, t0: float, keep_surface: bool) -> Replay:
         raise MapperError(status.last_error)
     timings = {k: list(v) for k, v in getattr(svc, "timings", {}).items()}
     return Replay(data, status, timings, list(svc.pose_log), list(svc.keyframe_poses), surface,
-                  time.perf_counter() - t0, {"drained_at": t_snap, "snapshot_s": snapshot_s, "tsdf_bytes": svc.tsdf.memory_bytes(),
-                                             "voxels_voted": len(svc.votes)})
+                  time.perf_counter() - t0, {"drained_at": t_snap, "snapshot_s": snapshot_s,
+                                             "tsdf_bytes": svc.tsdf.memory_bytes(), "voxels_voted": len(svc.votes)})
 
 
 def replay_offline(frames: list[RGBDFrame], cfg: MapperConfig, segmenter: Segmenter, prompts: list[str], *,

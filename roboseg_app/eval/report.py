@@ -230,6 +230,8 @@ def _run_details(results: dict) -> Table:
     t.add("git commit", results.get("git_commit") or DASH)
     errs = [f"{r['object']} s{r['seed']}: {r['error']}" for r in results["recordings"] if r.get("error")]
     t.add("failed recordings", "; ".join(errs) or "none")
+    stage_errs = [f"{k}: {v.splitlines()[0]}" for k, v in (results.get("stage_errors") or {}).items()]
+    t.add("failed stages", "; ".join(stage_errs) or "none")
     return t
 
 

@@ -19,6 +19,8 @@ log = logging.getLogger("roboseg.eval")
 RECORDINGS_DIR = "recordings"
 TRIALS_DIR = "trials"
 WORK_DIR = "work"
+PARTIAL_JSON = "eval.partial.json"
+PROFILE_RECORDINGS = "profile"  # the profile's scan has its own settings: kept apart from the library scans
 
 
 def _worker_init(level: int) -> None:
@@ -53,9 +55,10 @@ def _load() -> float | None:
 
 
 def run_eval(plan_path: str | Path, out: str | Path, *, profile: str = "sim", config_files=(), overrides=(),
-             recordings: str | Path | None = None, verbose: int = 0) -> dict:
+             recordings: str | Path | None = None, reuse_scans: bool = False, verbose: int = 0) -> dict:
     """Run every experiment of the plan at ``plan_path`` into ``out``; returns the results dict (also in
-    ``out/eval.json``) with ``report`` paths."""
+    ``out/eval.json``) with ``report`` paths. ``reuse_scans``: replay recordings an earlier run made with the same
+    scan settings instead of scanning again."""
     from roboseg_app.config import load_config
     from roboseg_app.eval.plan import load_eval_plan, overrides_list
     from roboseg_app.eval.recording_job import evaluate_recording
@@ -70,7 +73,10 @@ def run_eval(plan_path: str | Path, out: str | Path, *, profile: str = "sim", co
     lib_over = overrides_list(plan.config) + user
     prof_over = overrides_list(plan.profile.config) + user
     trial_over = overrides_list(plan.trials.config if plan.trials.config is not None else plan.config) + user
-    cfg = load_config(profile, list(config_files), lib_over)
+    lib_args = {"profile": profile, "files": [str(f) for f in config_files], "overrides": lib_over}
+    prof_args = {**lib_args, "overrides": prof_over}
+    load_config(**lib_args)  # bad overrides fail here, before anything runs
+    load_config(**prof_args)
     results: dict = {"plan": plan.model_dump(mode="json"), "plan_file": str(plan_path), "overrides": lib_over,
                      "profile_overrides": prof_over, "trials_overrides": trial_over, "git_commit": _git_commit(),
                      "machine": {"cpus": os.cpu_count(), "load_before": _load(),
@@ -78,8 +84,9 @@ def run_eval(plan_path: str | Path, out: str | Path, *, profile: str = "sim", co
                      "stage_wall_s": {}, "recordings": [], "segmentation": [], "geometry": [], "grasping": []}
     _quiet_libraries()
 
-    jobs = [{"object": o, "seed": s, "recordings": str(rec_root), "plan": results["plan"],
-             "config": cfg.model_dump(mode="json")} for o in plan.object_names for s in plan.seeds]
+    jobs = [{"object": o, "seed": s, "recordings": str(rec_root), "reuse_scans": reuse_scans,
+             "plan": results["plan"], "config": lib_args}
+            for o in plan.object_names for s in plan.seeds]
     log.info("evaluation %r: %d recordings (%d objects x %d seeds) in %d process(es) -> %s", plan.name, len(jobs),
              len(plan.object_names), len(plan.seeds), min(plan.workers, len(jobs)), out)
     t = time.perf_counter()
@@ -104,28 +111,53 @@ def run_eval(plan_path: str | Path, out: str | Path, *, profile: str = "sim", co
 
     work = out / WORK_DIR
     work.mkdir(exist_ok=True)
+    _checkpoint(results, out)
     if plan.profile.enabled:
         from roboseg_app.eval.profile import run_profile
 
-        t = time.perf_counter()
         log.info("runtime profile (%s, seed %d)", plan.profile.object, plan.profile.seed)
-        pcfg = load_config(profile, list(config_files), prof_over)
-        results["profile"] = run_profile(plan, pcfg, rec_root, work)
-        results["stage_wall_s"]["runtime profile"] = time.perf_counter() - t
+        results["profile"] = _stage(results, "runtime profile", run_profile, plan, load_config(**prof_args),
+                                    rec_root / PROFILE_RECORDINGS, work, config_args=prof_args,
+                                    reuse_scans=reuse_scans)
+        _checkpoint(results, out)
     trial_plan = plan.trial_plan()
     if trial_plan is not None:
         from roboseg_app.eval.trials import run_trials
 
-        t = time.perf_counter()
         log.info("trial series: %d conditions, %d trials", len(trial_plan.conditions),
                  sum(c.repeats for c in trial_plan.conditions))
-        results["trials"] = run_trials(trial_plan, out / TRIALS_DIR, list(config_files), trial_over, verbose)
+        results["trials"] = _stage(results, "trials", run_trials, trial_plan, out / TRIALS_DIR,
+                                   list(config_files), trial_over, verbose)
         results["trials_dir_rel"] = TRIALS_DIR
-        results["stage_wall_s"]["trials"] = time.perf_counter() - t
     results["machine"]["load_after"] = _load()
     results["wall_s"] = time.perf_counter() - t_start
     results["report"] = {k: str(v) for k, v in write_report(results, out).items()}
+    (out / PARTIAL_JSON).unlink(missing_ok=True)
     return results
+
+
+def _stage(results: dict, name: str, fn, *args, **kwargs):
+    """Run one stage; a failure is recorded (``stage_errors``) and the other stages and the report go on."""
+    import traceback
+
+    t = time.perf_counter()
+    try:
+        return fn(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - the report of everything else is still written
+        log.exception("evaluation stage %r failed", name)
+        results.setdefault("stage_errors", {})[name] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+        return None
+    finally:
+        results["stage_wall_s"][name] = time.perf_counter() - t
+
+
+def _checkpoint(results: dict, out: Path) -> None:
+    """The raw results so far (``eval.partial.json``): a crash later loses no measurement."""
+    import json
+
+    from roboseg_app.eval.report import _clean, _json_default
+
+    (out / PARTIAL_JSON).write_text(json.dumps(_clean(results), default=_json_default))
 
 
 def _progress(r: dict, k: int, n: int, t0: float) -> dict:
@@ -133,9 +165,10 @@ def _progress(r: dict, k: int, n: int, t0: float) -> dict:
         log.error("[%d/%d] %s seed %d FAILED: %s", k, n, r["object"], r["seed"], r["error"])
     else:
         ref = r.get("reference", {})
+        scan = "reused scan" if r["scan"].get("reused") else f"scanned in {r['scan']['scan_wall_s']:.0f} s"
         log.info("[%d/%d] %s seed %d: %s, mIoU %.3f, F1@5mm %.3f (%.0f s; %.0f s elapsed)", k, n, r["object"],
-                 r["seed"], "reused scan" if r["scan"].get("reused") else f"scanned in {r['scan']['scan_wall_s']:.0f} s",
-                 ref.get("miou", float("nan")), ref.get("f1_5mm", float("nan")), r["wall_s"], time.perf_counter() - t0)
+                 r["seed"], scan, ref.get("miou", float("nan")), ref.get("f1_5mm", float("nan")), r["wall_s"],
+                 time.perf_counter() - t0)
     return r
 
 

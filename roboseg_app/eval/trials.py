@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shutil
 from collections import Counter
 from pathlib import Path
 
@@ -22,11 +23,12 @@ def run_trials(trial_plan, out: Path, config_files: list[str], overrides: list[s
     from roboseg.runtime.trials import read_results, summarise
     from roboseg_app.commands.trials import _series
 
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists():  # the report's trials are this run's: an earlier series in the folder goes
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
     plan_file = out / PLAN_INPUT
     plan_file.write_text(yaml.safe_dump(trial_plan.model_dump(mode="json"), sort_keys=False))
-    resume = (out / "results.jsonl").exists()  # an interrupted evaluation continues its series
-    args = argparse.Namespace(plan=str(plan_file), out=str(out), unattended=True, resume=resume, quiet=True,
+    args = argparse.Namespace(plan=str(plan_file), out=str(out), unattended=True, resume=False, quiet=True,
                               verbose=verbose, config=list(config_files), overrides=list(overrides), rest=[])
     code = _series(args)
     results = read_results(out / "results.jsonl")
