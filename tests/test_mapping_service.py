@@ -179,3 +179,20 @@ def test_misuse_is_a_clear_error():
     svc = MapperService(_cfg(), segmenter=HangingSegmenter(), prompts=PROMPTS)
     with pytest.raises(MapperError, match="start"):
         svc.submit(frames[0])
+
+
+def test_feed_from_a_recorded_camera(tmp_path):
+    from roboseg.scan.recording import RecordedCamera, ScanRecorder
+
+    scene, frames = _frames()
+    with ScanRecorder(tmp_path, INTR, {"part_names": scene.part_names, "source": "sim"}) as rec:
+        for f in frames[:12]:
+            rec.write(f)
+    cam = RecordedCamera(tmp_path)
+    cam.connect()
+    seg = SimSegmenter(part_names=scene.part_names)
+    with MapperService(_cfg(), segmenter=seg, prompts=PROMPTS) as svc:
+        assert svc.feed(cam, realtime=True) == 12  # paced by the recorded timestamps (30 Hz)
+        assert svc.flush(20)
+        st = svc.status()
+    assert st.frames_fused == 12 and st.keyframes_done >= 4 and st.last_error is None
