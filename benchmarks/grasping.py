@@ -2,8 +2,8 @@
 1,000 candidates, the per-object acceptance table (candidates, coverage, candidates per part) and kinematic twin
 trials of the top reachable candidate per graspable part.
 
-``python -m benchmarks.grasping [--no-twin] [--maps DIR [--make-maps]] [--seed S]`` ->
-benchmarks/results/grasping.json.
+``python -m benchmarks.grasping [--no-twin] [--no-timing] [--maps DIR [--make-maps]] [--seed S]
+[--results-name NAME]`` -> benchmarks/results/NAME.json (default grasping.json).
 
 Clouds: with ``--maps DIR``, mapper outputs ``DIR/OBJECT_SEED`` (``roboseg map --object OBJECT --seed SEED --out
 ...``; ``--make-maps`` runs the mapper for the missing ones, ~1-3 min each); map instances are matched to the
@@ -259,6 +259,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--make-maps", action="store_true", help="run the mapper for missing maps")
     ap.add_argument("--seed", type=int, default=0, help="placement / map seed")
     ap.add_argument("--no-timing", action="store_true", help="skip the proposal and assignment timings")
+    ap.add_argument("--results-name", default="grasping", help="results file benchmarks/results/NAME.json")
     args = ap.parse_args(argv)
     results = {"load_average": os.getloadavg(), "reference_op_s": reference_op_s(),
                "reference_op": f"{REFERENCE_ELEMENTS:,} float64 multiply-adds (NumPy), best of 3"}
@@ -285,7 +286,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  {results['twin']['succeeded']}/{results['twin']['pairs']} graspable object-part pairs held",
               flush=True)
     results["reference_op_s_end"] = reference_op_s()
-    write_results("grasping", results)
+    write_results(args.results_name, results)
 
 
 if __name__ == "__main__":
