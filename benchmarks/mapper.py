@@ -4,7 +4,9 @@
 ``out/bench/mapper_scan`` when none is given) measures, per pose source (kinematic / odometry / fused) and with
 the semantic stream on or off: geometry FPS (frames fused per second of wall time while the camera runs), frames
 dropped, pose (odometry) and integration ms per frame, frame latency, segmentation and voting ms per keyframe,
-keyframe latency, keyframes dropped, peak RSS. Results: ``benchmarks/results/mapper.json``.
+keyframe latency, keyframes dropped, process CPU per frame, peak RSS; then the CPU and wall time of each geometry
+stage run in one thread (CPU time is what an idle machine needs; wall-clock depends on the other jobs sharing the
+two cores). Results: ``benchmarks/results/mapper.json``.
 
 ``python -m benchmarks.mapper --objects [--seed S]``: the per-object accuracy table (mIoU, F1@5mm, ... per pose
 source) on default simulated scans of every library object, written to ``benchmarks/results/mapper_objects.json``
@@ -133,6 +135,38 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
     }
 
 
+def stage_costs(frames, pose_source: str) -> dict:
+    """CPU and wall time per geometry stage, frames processed one after the other in this thread (no service):
+    CPU time is what an idle machine needs; wall time includes waiting for a core on a shared machine."""
+    from roboseg.mapping.config import MapperConfig
+    from roboseg.mapping.odometry import PoseTracker
+    from roboseg.mapping.tsdf import TSDFVolume
+
+    cfg = MapperConfig(pose_source=pose_source)
+    vol = TSDFVolume(cfg.tsdf)
+    tr = PoseTracker(pose_source, cfg.odometry, cfg.tsdf.crop_box_m, cfg.tsdf.depth_min_m, cfg.tsdf.depth_max_m)
+    cpu = {"pose": [], "prepare": [], "integrate": []}
+    wall = {k: [] for k in cpu}
+
+    def timed(name, fn, *a):
+        c, w = time.process_time(), time.perf_counter()
+        out = fn(*a)
+        cpu[name].append(time.process_time() - c)
+        wall[name].append(time.perf_counter() - w)
+        return out
+
+    for f in frames:
+        est = timed("pose", tr.update, f)
+        d, col, k = timed("prepare", vol.prepare, f.depth, f.colour, f.intrinsics)
+        timed("integrate", vol.integrate, d, col, k, est.T_base_cam)
+    total_cpu = np.sum([cpu[k] for k in cpu], axis=0)
+    return {"pose_source": pose_source, "frames": len(frames),
+            "cpu_ms_mean": {k: 1e3 * float(np.mean(v)) for k, v in cpu.items()},
+            "wall_ms_median": {k: 1e3 * float(np.median(v)) for k, v in wall.items()},
+            "cpu_ms_per_frame": 1e3 * float(total_cpu.mean()),
+            "fps_at_cpu_cost": 1.0 / float(total_cpu.mean())}
+
+
 def _load_avg() -> list[float]:
     try:
         return [round(v, 2) for v in __import__("os").getloadavg()]
@@ -156,8 +190,17 @@ def run_speed(args) -> None:
                   f"{r['frames_dropped']}, pose {r['pose_ms'].get('median_ms', 0):.1f} ms, integration "
                   f"{r['integration_ms'].get('median_ms', 0):.1f} ms, voting {r['voting_ms'].get('median_ms', 0):.1f}"
                   f" ms/keyframe, keyframes dropped {r['keyframes_dropped']}, peak RSS {r['peak_rss_mb']:.0f} MB")
+    stages = []
+    for src in POSE_SOURCES:
+        c = stage_costs(frames[: min(len(frames), 150)], src)
+        c["load_avg"] = _load_avg()
+        stages.append(c)
+        print(f"{src:9s} geometry stages, one thread: CPU {c['cpu_ms_per_frame']:.1f} ms/frame "
+              f"({', '.join(f'{k} {v:.1f}' for k, v in c['cpu_ms_mean'].items())}) -> {c['fps_at_cpu_cost']:.0f} FPS "
+              f"of CPU; wall medians {', '.join(f'{k} {v:.1f}' for k, v in c['wall_ms_median'].items())} ms "
+              f"at load {c['load_avg'][:1]}")
     write_results("mapper", {"recording": str(rec), "object": meta.get("object"), "resolution": [w, h],
-                             "fps": FPS, "runs": runs})
+                             "fps": FPS, "runs": runs, "geometry_stages": stages})
 
 
 def run_objects(args) -> None:
