@@ -39,9 +39,9 @@ def test_quick_run_succeeds_and_writes_the_report(quick):
     for heading in ("1. Part segmentation", "2. Geometry by pose source", "3. Grasp indexing", "4. Trials",
                     "5. Runtime profile", "6. What the simulated stand-ins mean", "SIMULATED"):
         assert heading in html
-    for img in re.findall(r"<img src='([^']+)'", html):
+    for img in re.findall(r"<img[^>]* src='([^']+)'", html):
         assert (out / img).exists() and (out / img).stat().st_size > 1000, img
-    assert len(re.findall(r"<img src=", html)) >= 6
+    assert len(re.findall(r"<img ", html)) >= 6
     md = (out / "report.md").read_text()
     assert md.count("|---|") >= 10
     for key, t in res["tables"].items():

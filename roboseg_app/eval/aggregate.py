@@ -126,20 +126,28 @@ def geometry(rows: list[dict], plan) -> tuple[list[Table], dict]:
             summ[f"{t_mm:g}mm/{r_deg:g}deg/{src}"] = s
             t1.add(f"{t_mm:g} mm / {r_deg:g}°", how, src, *[pm(s[k], dg) for k, _, dg in GEO_COLS], pm(s["miou"]),
                    pm(s["pose_error_mm"], 2), " / ".join(str(v) for v in od) if src != "kinematic" else DASH)
-    t2 = Table("Geometry per object (recorded hand-eye error; mean over seeds)",
-               ["object", "pose source"] + [c[1] for c in GEO_COLS] + ["camera pose error [mm]"], key="geo_objects")
-    rec = [r for r in rows if r["hand_eye_poses"] == "recorded"]
-    for o in dict.fromkeys(r["object"] for r in rec):
+    cols = ["object", "pose source"]
+    for t_mm, r_deg, _how in levels:
+        e = f"{t_mm:g} mm / {r_deg:g}°"
+        cols += [f"accuracy [mm] @{e}", f"completeness [mm] @{e}", f"F1@5mm @{e}", f"pose error [mm] @{e}"]
+    t2 = Table("Geometry per object and hand-eye error (mean over seeds)", cols, key="geo_objects")
+    for o in dict.fromkeys(r["object"] for r in rows):
         for src in srcs:
-            rs = [r for r in rec if r["object"] == o and r["pose_source"] == src]
-            if rs:
-                t2.add(o, src, *[fmt(_mean([r[k] for r in rs]), dg) for k, _, dg in GEO_COLS],
-                       fmt(_mean([_pose_err(r) for r in rs]), 2))
+            cells = [o, src]
+            for lv in levels:
+                rs = [r for r in rows if r["object"] == o and r["pose_source"] == src
+                      and (r["hand_eye_mm"], r["hand_eye_deg"], r["hand_eye_poses"]) == lv]
+                cells += [fmt(_mean([r["accuracy_mm"] for r in rs]), 2),
+                          fmt(_mean([r["completeness_mm"] for r in rs]), 2), fmt(_mean([r["f1_5mm"] for r in rs])),
+                          fmt(_mean([_pose_err(r) for r in rs]), 2)]
+            t2.add(*cells)
     return [t1, t2], summ
 
 
 # --- 3. grasp indexing --------------------------------------------------------------------------------------------
 def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
+    crashed = [r for r in rows if r.get("error")]  # a stage crashed: listed, left out of the rates
+    all_rows, rows = rows, [r for r in rows if not r.get("error")]
     t1 = Table("Grasp indexing per object/task condition and seed",
                ["object", "seed", "task", "target", "resolved to", "candidates", "coverage", "target candidates",
                 "target candidates exist?", "selected (map label / true part)", "selection on target?",
@@ -147,7 +155,7 @@ def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
                note="True parts: the candidate's closing region assigned on the ground-truth surface with the same "
                     "rule as on the map. Selection: best target candidate with a collision-free IK + grasp motion "
                     "from home (at most run.max_plan_attempts tried).")
-    for r in rows:
+    for r in all_rows:
         sel = f"{r['selected_map_part']} / {r['selected_gt_part']}" if r["selected"] else DASH
         t1.add(r["object"], str(r["seed"]), r["task"], r["target"], fmt(r["resolution"]["parts"]),
                str(r["candidates"]), fmt(r["coverage"]), str(r["target_candidates"]), r["target_candidates_exist"],
@@ -156,19 +164,19 @@ def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
     cands = sum(r["candidates"] for r in rows)
     labelled = sum(round(r["coverage"] * r["candidates"]) for r in rows)
     prec = [r["label_precision"] for r in rows if r["label_precision"] is not None]
-    summ = {"conditions": n,
+    summ = {"conditions": n, "crashed": len(crashed),
             "target_candidates_exist": _share(r["target_candidates_exist"] for r in rows),
             "selection_on_target": _share(r["selection_on_target"] for r in rows),
             "top1_on_target": _share(r["top1_on_target"] for r in rows),
             "resolved_to_target": _share(r["resolved_to_target"] for r in rows),
             "coverage_overall": labelled / cands if cands else float("nan"),
             "candidates": cands, "label_precision_mean": float(np.mean(prec)) if prec else float("nan")}
-    t2 = Table("Grasp indexing overall", ["conditions", "task resolved to the target part",
+    t2 = Table("Grasp indexing overall", ["conditions (crashed)", "task resolved to the target part",
                                           "target-part candidates exist", "selection on the target part (true)",
                                           "unfiltered top-1 on the target part (true)",
                                           "coverage (candidates assigned a known part)",
                                           "label precision (map part = true part)"], key="grasp_overall")
-    t2.add(str(n), _rate(summ["resolved_to_target"]), _rate(summ["target_candidates_exist"]),
+    t2.add(f"{n} ({len(crashed)})", _rate(summ["resolved_to_target"]), _rate(summ["target_candidates_exist"]),
            _rate(summ["selection_on_target"]), _rate(summ["top1_on_target"]),
            f"{fmt(summ['coverage_overall'])} ({labelled}/{cands})", fmt(summ["label_precision_mean"]))
     return [t2, t1], summ

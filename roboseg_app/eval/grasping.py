@@ -100,3 +100,16 @@ def run_grasp_condition(m, gt, condition, cfg, seed: int, planning=None) -> dict
              condition.object_name, seed, condition.task, len(cands), row["coverage"], len(on_target_map),
              row["selected_map_part"], row["selected_gt_part"], row["top1_gt_part"])
     return row
+
+
+def failed_condition_row(condition, seed: int, exc: BaseException) -> dict:
+    """The row of a condition whose evaluation crashed (a bug in a stage): nothing selected, the error kept."""
+    import traceback
+
+    return {"object": condition.object_name, "seed": seed, "task": condition.task, "target": condition.target,
+            "resolution": {"parts": [], "method": "none", "reason": "not reached"}, "resolved_to_target": False,
+            "candidates": 0, "coverage": 0.0, "target_candidates": 0, "target_candidates_exist": False,
+            "target_candidates_gt": 0, "target_candidates_true": 0, "label_precision": None,
+            "top1_map_part": None, "top1_gt_part": None, "top1_on_target": False, "selected": False,
+            "selected_map_part": None, "selected_gt_part": None, "selection_on_target": False, "selected_rank": None,
+            "failure": f"crashed: {type(exc).__name__}: {exc}", "error": traceback.format_exc(), "plan_s": []}

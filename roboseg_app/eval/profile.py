@@ -33,13 +33,13 @@ MAX_IK_SAMPLES = 20  # target candidates whose IK / trajectory are timed one by 
 MIB = 1024 * 1024
 
 
-def _render_timing(cfg, scale: float, n: int) -> dict:
+def _render_timing(cfg, obj: str, scale: float, n: int) -> dict:
     from roboseg.objects import load_object
     from roboseg.sim.devices import make_sim_devices
     from roboseg.sim.scan import placement_for_seed
     from roboseg.sim.twin import DigitalTwin
 
-    spec = load_object(name="mug")
+    spec = load_object(name=obj)
     sim = cfg.sim.model_copy(update={"render_scale": cfg.sim.render_scale * scale})
     twin = DigitalTwin(sim, cfg.robot, spec, placement_for_seed(spec, 0), camera=cfg.camera)
     try:
@@ -237,7 +237,7 @@ def run_profile(plan, cfg, recordings: Path, work: Path, *, config_args: dict, r
     out.update(recording=str(path), scan=scan, frames=n,
                resolution=[int(round(w * cfg.sim.render_scale)), int(round(h * cfg.sim.render_scale))])
     log.info("profile: render timing at scales %s", pp.resolution_scales)
-    out["render"] = [_render_timing(cfg, s, pp.render_frames) for s in pp.resolution_scales]
+    out["render"] = [_render_timing(cfg, pp.object, s, pp.render_frames) for s in pp.resolution_scales]
     base = {"recording": str(path), "seed": pp.seed, "config": config_args, "work": str(work)}
     log.info("profile: live replays at %.0f FPS (%s), %d voxel sizes, %d resolutions, each in a fresh process",
              pp.realtime_fps, ", ".join(pp.realtime_pose_sources), len(pp.voxel_sizes_m), len(pp.resolution_scales))

@@ -43,7 +43,7 @@ def _evaluate(out: dict, job: dict, plan, cfg) -> None:
     from roboseg.metrics import load_gt_surface
     from roboseg.perception.sim_segmenter import SimSegmenter
     from roboseg_app.eval.geometry import map_row, run_geometry
-    from roboseg_app.eval.grasping import run_grasp_condition
+    from roboseg_app.eval.grasping import failed_condition_row, run_grasp_condition
     from roboseg_app.eval.recordings import ensure_recording, load_frames
     from roboseg_app.eval.replay import replay_offline
     from roboseg_app.eval.segmentation import base_noise, run_segmentation
@@ -77,4 +77,8 @@ def _evaluate(out: dict, job: dict, plan, cfg) -> None:
             from roboseg.runtime.grasping import GraspPlanning
 
             planning = GraspPlanning(cfg)
-        out["grasping"].append(run_grasp_condition(reference.map, gt, c, cfg, seed, planning))
+        try:
+            out["grasping"].append(run_grasp_condition(reference.map, gt, c, cfg, seed, planning))
+        except Exception as exc:  # noqa: BLE001 - a crash in a library stage is this condition's failure
+            log.exception("grasp condition %r on %s seed %d crashed", c.task, obj, seed)
+            out["grasping"].append(failed_condition_row(c, seed, exc))

@@ -21,6 +21,7 @@ log = logging.getLogger(__name__)
 EVAL_JSON = "eval.json"
 REPORT_MD = "report.md"
 REPORT_HTML = "report.html"
+NARROW_FIGURES = ("trials_chart",)  # tall pictures drawn smaller
 
 STAND_INS = """\
 Everything in this report ran in the MuJoCo digital twin with simulated stand-ins where the SPEC names them. What
@@ -47,6 +48,15 @@ the numbers mean:
   no auto-exposure). The render time is the twin's cost (a real camera delivers frames), not the pipeline's.
 * **Trials:** physical success comes from the twin's contact physics and part success from the finger contacts
   against the ground-truth part geometry; on the real cell part success is the operator's judgement.
+"""
+
+
+GRASP_TEXT = """\
+On the map of each recording (kinematic poses, K=3, default segmenter noise) the task sentence is resolved to part
+names by the offline resolver, the antipodal proposer's candidates are assigned the part between their fingers, and
+the best target candidate with a collision-free grasp motion from home is selected, as in a run (no execution here:
+the trials execute). Whether a candidate *truly* lies on the target part is decided by the same assignment rule on
+the ground-truth surface; the unfiltered top-1 is the proposer's best-scored candidate whatever its part.
 """
 
 
@@ -104,7 +114,7 @@ def build(results: dict, out: Path) -> dict:
     if grasp_rows:
         tabs, s = aggregate.grasping(grasp_rows)
         summary["grasping"] = s
-        sections.append(("grasping", "3. Grasp indexing", "", tabs, []))
+        sections.append(("grasping", "3. Grasp indexing", GRASP_TEXT, tabs, []))
     tr = results.get("trials")
     if tr:
         tabs, s = aggregate.trials(tr)
@@ -142,6 +152,7 @@ def headline(summary: dict, results: dict) -> Table:
                       f"{pm(v['chamfer_mm'], 2)} mm / {pm(v['f1_5mm'])}")
     gr = summary.get("grasping")
     if gr:
+        t.add("conditions with target-part candidates", aggregate._rate(gr["target_candidates_exist"]))
         t.add("grasp selection on the target part (true part)", aggregate._rate(gr["selection_on_target"]))
         t.add("unfiltered top-1 candidate on the target part", aggregate._rate(gr["top1_on_target"]))
         t.add("candidate coverage (assigned a known part)", fmt(gr["coverage_overall"]))
@@ -242,7 +253,7 @@ h1{font-size:24px;margin-bottom:4px} h2{font-size:19px;margin-top:34px;border-bo
 .sub{color:#666;margin-top:0} .table{margin:14px 0 18px 0;overflow-x:auto} .caption{font-weight:600;margin:6px 0}
 table{border-collapse:collapse;font-size:12.5px} th,td{border:1px solid #d6d6d6;padding:3px 7px;text-align:left}
 th{background:#f3f4f6} tr:nth-child(even) td{background:#fafafa} .note{font-size:12px;color:#555;margin:4px 0}
-img{max-width:100%;border:1px solid #eee;margin:6px 0} .sim{background:#fff4d6;border:1px solid #f0d27a;
+img{max-width:100%;border:1px solid #eee;margin:6px 0} img.narrow{max-width:760px} .sim{background:#fff4d6;border:1px solid #f0d27a;
 padding:6px 10px;border-radius:4px;font-size:13px} .text{max-width:1000px} nav a{margin-right:12px}
 """
 
@@ -254,6 +265,7 @@ def _md_text(text: str) -> str:
     def inline(s: str) -> str:
         s = html.escape(s)
         s = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
+        s = re.sub(r"\*(.+?)\*", r"<i>\1</i>", s)
         return re.sub(r"`(.+?)`", r"<code>\1</code>", s)
 
     out, items, para = [], [], []
@@ -304,7 +316,8 @@ def write_report(results: dict, out: Path) -> dict[str, Path]:
         body.append(f"<h2 id='{key}'>{html.escape(sec_title)}</h2><div class='text'>{_md_text(text)}</div>")
         for f in figs:
             if f in b["figures"]:
-                body.append(f"<img src='{html.escape(b['figures'][f])}' alt='{html.escape(f)}'>")
+                cls = " class='narrow'" if f in NARROW_FIGURES else ""
+                body.append(f"<img{cls} src='{html.escape(b['figures'][f])}' alt='{html.escape(f)}'>")
         body += [t.to_html() for t in tabs]
     md += ["## Run details", "", run.to_markdown()]
     body += ["<h2 id='run'>Run details</h2>", run.to_html()]

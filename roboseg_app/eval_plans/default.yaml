@@ -2,9 +2,9 @@
 # Sized to finish well inside 30 minutes on a shared 2-core CPU machine: the library scans render at 320x240
 # and 15 FPS (scanning is the expensive part on this CPU); the runtime profile uses its own 640x480 scan.
 name: default
-description: "9 library objects, seed 0, 320x240 at 15 FPS; noise sweep x0-x4, K=1 vs K=3; 3 pose sources at 1.5 mm/0.3 deg and 5 mm/1 deg hand-eye error; 9 grasp conditions; 9 trials; 640x480 runtime profile"
+description: "9 library objects x seeds 0, 1, 320x240 at 15 FPS; noise sweep x0-x4, K=1 vs K=3; 3 pose sources at 1.5 mm/0.3 deg and 5 mm/1 deg hand-eye error; 9 grasp conditions; 9 trials; 640x480 runtime profile"
 objects: all
-seeds: [0]
+seeds: [0, 1]
 workers: 2                          # recordings evaluated in parallel processes (both cores)
 config:                             # as --set key=value, for the library scans, their replays, grasping and trials
   sim.render_scale: 0.5             # 320x240 renders (the segmenter noise stays the default, in pixels)
