@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field
 
 from roboseg.config_base import Section
+from roboseg.perception.sim_segmenter import SimSegmenterConfig
 
 
 class EndpointConfig(Section):
@@ -96,6 +97,8 @@ class SegmenterConfig(Section):
     backend: Literal["sim", "sam3"] = Field("sim", description="sam3 = real model; sim = ground truth through a "
                                                                "noise model (simulated stand-in)")
     sam3: Sam3Config = Field(default_factory=Sam3Config)
+    sim: SimSegmenterConfig = Field(default_factory=SimSegmenterConfig,
+                                    description="noise model of the simulated segmenter (sim backend only)")
 
 
 class ResolverConfig(Section):
