@@ -146,8 +146,7 @@ def geometry(rows: list[dict], plan) -> tuple[list[Table], dict]:
 
 # --- 3. grasp indexing --------------------------------------------------------------------------------------------
 def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
-    crashed = [r for r in rows if r.get("error")]  # a stage crashed: listed, left out of the rates
-    all_rows, rows = rows, [r for r in rows if not r.get("error")]
+    crashed = [r for r in rows if r.get("error")]  # a stage crashed: it counts as a failed selection
     t1 = Table("Grasp indexing per object/task condition and seed",
                ["object", "seed", "task", "target", "resolved to", "candidates", "coverage", "target candidates",
                 "target candidates exist?", "selected (map label / true part)", "selection on target?",
@@ -155,11 +154,12 @@ def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
                note="True parts: the candidate's closing region assigned on the ground-truth surface with the same "
                     "rule as on the map. Selection: best target candidate with a collision-free IK + grasp motion "
                     "from home (at most run.max_plan_attempts tried).")
-    for r in all_rows:
+    for r in rows:
         sel = f"{r['selected_map_part']} / {r['selected_gt_part']}" if r["selected"] else DASH
         t1.add(r["object"], str(r["seed"]), r["task"], r["target"], fmt(r["resolution"]["parts"]),
                str(r["candidates"]), fmt(r["coverage"]), str(r["target_candidates"]), r["target_candidates_exist"],
-               sel, r["selection_on_target"], fmt(r["top1_gt_part"]), r["top1_on_target"], r["failure"] or DASH)
+               sel, r["selection_on_target"], fmt(r["top1_gt_part"]), r["top1_on_target"],
+               _short(r["failure"]) if r["failure"] else DASH)
     n = len(rows)
     cands = sum(r["candidates"] for r in rows)
     labelled = sum(round(r["coverage"] * r["candidates"]) for r in rows)
@@ -171,11 +171,14 @@ def grasping(rows: list[dict]) -> tuple[list[Table], dict]:
             "resolved_to_target": _share(r["resolved_to_target"] for r in rows),
             "coverage_overall": labelled / cands if cands else float("nan"),
             "candidates": cands, "label_precision_mean": float(np.mean(prec)) if prec else float("nan")}
-    t2 = Table("Grasp indexing overall", ["conditions (crashed)", "task resolved to the target part",
+    t2 = Table("Grasp indexing overall", ["conditions (of them crashed)", "task resolved to the target part",
                                           "target-part candidates exist", "selection on the target part (true)",
                                           "unfiltered top-1 on the target part (true)",
                                           "coverage (candidates assigned a known part)",
                                           "label precision (map part = true part)"], key="grasp_overall")
+    if crashed:
+        t2.note = (f"{len(crashed)} condition(s) crashed in a library stage (the failure column names the exception; "
+                   f"the traceback is in eval.json); they count as failed selections.")
     t2.add(f"{n} ({len(crashed)})", _rate(summ["resolved_to_target"]), _rate(summ["target_candidates_exist"]),
            _rate(summ["selection_on_target"]), _rate(summ["top1_on_target"]),
            f"{fmt(summ['coverage_overall'])} ({labelled}/{cands})", fmt(summ["label_precision_mean"]))
@@ -314,6 +317,14 @@ def _mp(stat: dict) -> str:
     if not stat or not stat.get("n"):
         return DASH
     return f"{fmt(stat['median_ms'], 1)} / {fmt(stat['p95_ms'], 1)}"
+
+
+MAX_CELL_CHARS = 90
+
+
+def _short(text: str) -> str:
+    """A long message cut for a table cell (eval.json keeps it whole)."""
+    return text if len(text) <= MAX_CELL_CHARS else text[:MAX_CELL_CHARS - 1] + "…"
 
 
 def _mean(values) -> float:

@@ -76,8 +76,16 @@ def run_grasp_condition(m, gt, condition, cfg, seed: int, planning=None) -> dict
         return True, f"planned ({motion.duration:.1f} s of motion)"
 
     t1 = time.perf_counter()
-    sel = select_grasp(cands, targets, known_parts=set(part_of_instance.values()), feasible=feasible,
-                       max_tries=cfg.run.max_plan_attempts) if targets else None
+    crash = None
+    try:
+        sel = select_grasp(cands, targets, known_parts=set(part_of_instance.values()), feasible=feasible,
+                           max_tries=cfg.run.max_plan_attempts) if targets else None
+    except Exception as exc:  # noqa: BLE001 - a bug in motion planning: this condition's selection failed
+        import traceback
+
+        log.exception("grasp-motion planning crashed on %s seed %d", condition.object_name, seed)
+        sel, crash = None, f"crashed in grasp-motion planning: {type(exc).__name__}: {exc}"
+        row["error"] = traceback.format_exc()
     row["selection_s"] = time.perf_counter() - t1
     row["plan_s"] = plan_times
     if sel is not None and sel.ok:
@@ -91,10 +99,10 @@ def run_grasp_condition(m, gt, condition, cfg, seed: int, planning=None) -> dict
         plan_trajectory([q_home, ik.q], cfg.robot)
         row.update(ik_s=ik.time_s, trajectory_s=time.perf_counter() - t2)
     else:
-        reason = (sel.reason.value if sel is not None and sel.reason else "unknown_target_part")
+        reason = crash or (sel.reason.value if sel is not None and sel.reason else "unknown_target_part")
         row.update(selected=False, selected_map_part=None, selected_gt_part=None, selection_on_target=False,
                    selected_rank=None, failure=reason,
-                   failure_message=sel.message if sel is not None else row["resolution"]["reason"])
+                   failure_message=sel.message if sel is not None else (crash or row["resolution"]["reason"]))
     row["total_s"] = time.perf_counter() - t0
     log.info("grasp %s s%d %r: %d candidates (coverage %.2f), %d on target; selected %s (GT %s), top-1 GT %s",
              condition.object_name, seed, condition.task, len(cands), row["coverage"], len(on_target_map),

@@ -151,7 +151,7 @@ def profile_growth(p: dict, path: Path) -> str:
     ax.set_ylabel("median time per call [ms]")
     ax.set_title("cost vs voxel size", fontsize=10)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="best", framealpha=0.6)
     ax = fig.add_subplot(1, 3, 2)
     ax.plot(v, [r["memory"]["peak_mib"] for r in vg], marker="o", color="#e15759", label="peak RSS")
     ax.plot(v, [r["memory"]["growth_mib"] for r in vg], marker="v", color="#f28e2b", label="RSS growth")

@@ -31,11 +31,11 @@ profile:
   object: mug
   seed: 0
   config: {sim.render_scale: 0.5, sim.shadows: false, scan.fps: 10.0}
-  frames: 40
+  frames: 30
   realtime_fps: 30.0
   realtime_pose_sources: [kinematic, fused]
   task: lift the mug by its handle
-  growth_frames: 15
+  growth_frames: 10
   voxel_sizes_m: [0.003, 0.006]
   resolution_scales: [0.5, 1.0]
-  render_frames: 3
+  render_frames: 2
