@@ -170,12 +170,20 @@ class URRtdeArm(Arm):
 
     # --- motion -------------------------------------------------------------------------------------------
     def stop(self) -> None:
-        """Request a stop: the control loop calls stopJ at its next cycle. Safe from a signal handler."""
+        """Request a stop: the control loop calls stopJ at its next cycle. Safe from a signal handler. The stop
+        latches until ``clear_stop()``: one that arrives between trajectories holds the next one back."""
         self.stop_flag.set()
+
+    def clear_stop(self) -> None:
+        """Re-arm after a stop (an operator decision, never automatic)."""
+        self.stop_flag.clear()
 
     def execute(self, trajectory: JointTrajectory, *, on_step=None) -> bool:
         self._require()
-        self.stop_flag.clear()
+        if self.stop_flag.is_set():
+            self.last_stop_reason = self.stop_flag.reason
+            log.warning("UR motion refused: a stop is latched (%s); clear_stop() re-arms", self.stop_flag.reason)
+            return False
         self._check_safety()
         traj = resample(trajectory, self.period_s)
         if self.safety is not None:

@@ -271,6 +271,9 @@ class SafeArm(Arm):
     def stop(self) -> None:
         self.inner.stop()
 
+    def clear_stop(self) -> None:
+        self.inner.clear_stop()
+
     def execute(self, trajectory: JointTrajectory, *, on_step=None) -> bool:
         self.limits.check_trajectory(trajectory, q_measured=self.joint_positions())
         if self.dry_run_mode:

@@ -84,13 +84,22 @@ class SimArm(_SimDevice, Arm):
         return self.twin.time
 
     def stop(self) -> None:
+        """Stop now and stay stopped: the stop latches until ``clear_stop()``, so a stop that arrives between two
+        trajectories (e.g. while the gripper closes) still holds the next one back."""
         self._stop.set()
+
+    def clear_stop(self) -> None:
+        """Re-arm after a stop (an operator decision, never automatic)."""
+        self._stop.clear()
 
     def execute(self, trajectory: JointTrajectory, *, on_step=None) -> bool:
         """Track ``trajectory`` in simulated time, one control period (``sim.control_substeps`` physics steps) at a
-        time; ``on_step(t)`` gets the twin's time (s) after every period. Returns False if stopped."""
+        time; ``on_step(t)`` gets the twin's time (s) after every period. Returns False if stopped (also when a
+        latched stop is pending: nothing moves)."""
         self._require()
-        self._stop.clear()
+        if self._stop.is_set():
+            log.warning("simulated arm: a stop is latched, trajectory not executed (clear_stop() re-arms)")
+            return False
         pos = np.asarray(trajectory.positions, dtype=np.float64)
         times = np.asarray(trajectory.times, dtype=np.float64)
         if pos.ndim != 2 or pos.shape[1] != 6 or len(times) != len(pos) or len(times) == 0:
