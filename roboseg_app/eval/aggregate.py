@@ -6,7 +6,7 @@ over objects (so an object scanned with more seeds does not weigh more).
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import numpy as np
 
@@ -203,16 +203,17 @@ def trials(res: dict | None) -> tuple[list[Table], dict]:
                                                             ("physical", "part", "both")])
     t2 = Table("Failure reasons of the trials that did not succeed", ["failure reason", "trials"],
                key="trials_failures")
-    for reason, n in res["failure_reasons"].items():
+    reasons = Counter(_reason_head(r.get("failure_reason")) for r in res["trials"] if not r.get("success"))
+    for reason, n in reasons.most_common():
         t2.add(reason, str(n))
-    if not res["failure_reasons"]:
+    if not reasons:
         t2.add("(none: every trial succeeded)", "0")
     t3 = Table("Every trial", ["condition", "repeat", "seed", "status", "physical", "part", "selected part",
                                "attempts", "duration [s]", "failure reason"], key="trials_all")
     for r in res["trials"]:
         t3.add(str(r["condition"]), str(r["repeat"]), str(r["seed"]), r["status"], bool(r["physical_success"]),
                r["part_success"], fmt(r.get("selected_part")), str(r.get("attempts", 0)), fmt(r.get("duration_s"), 1),
-               r.get("failure_reason") or DASH)
+               _reason_head(r.get("failure_reason")) if r.get("failure_reason") else DASH)
     summ = {k: (tot[k] / tot["trials"] if tot["trials"] else float("nan")) for k in ("physical", "part", "both")}
     summ["trials"] = tot["trials"]
     return [t1, t2, t3], summ
@@ -319,7 +320,13 @@ def _mp(stat: dict) -> str:
     return f"{fmt(stat['median_ms'], 1)} / {fmt(stat['p95_ms'], 1)}"
 
 
-MAX_CELL_CHARS = 90
+MAX_CELL_CHARS = 150
+
+
+def _reason_head(reason: str | None) -> str:
+    """A failure reason without an attached traceback, cut for a table cell."""
+    head = (reason or "?").split(" --- ")[0].splitlines()[0]
+    return _short(head)
 
 
 def _short(text: str) -> str:
