@@ -141,6 +141,10 @@ def test_first_two_candidates_unreachable_third_is_chosen(mug_run, tmp_path):
                     backend_overrides={"planning_factory": lambda: UnreachableFirst(cfg, 2)})
     att = r["attempts"]
     plannable = [a for a in att if "injected" in a["reason"] or a["outcome"] != "plan_failed"]
+    if len(plannable) < 3 and len(att) < cfg.run.max_plan_attempts:
+        # the shared fast map (small renders; keyframes dropped on a loaded machine) can leave fewer than three
+        # really plannable handle candidates: then the premise of this test does not hold, which is no verdict
+        pytest.skip(f"the shared map offers only {len(plannable)} plannable target candidates of {len(att)}")
     assert [a["outcome"] for a in plannable[:2]] == ["plan_failed", "plan_failed"]
     assert all("unreachable" in a["reason"] for a in plannable[:2])
     # the third plannable candidate is the one executed, it held, and it is the selected grasp

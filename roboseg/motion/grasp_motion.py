@@ -264,9 +264,10 @@ class GraspMotionPlanner:
         """start -> pre-grasp in joint space; if that sweeps through something, via a waypoint above the pre-grasp."""
         try:
             return self._joint_segment(TO_PREGRASP, q_start, q_pre, opening, False)
-        except MotionPlanningError as direct:
-            if direct.reason != "collision":
+        except MotionPlanningError as exc:
+            if exc.reason != "collision":
                 raise
+            direct = exc  # Python unbinds the ``as`` name when the except block ends
         m = T_grasp.matrix.copy()
         m[:3, 3] += -a * self.cfg.pregrasp_distance_m + np.array([0.0, 0.0, self.cfg.transit_raise_m])
         try:
