@@ -122,18 +122,19 @@ def _scan(args) -> int:
     seed = resolve_seed(args, cfg)
     spec = resolve_object(args)
     out = Path(args.out)
+    seen: set[int] = set()
+
+    def note_parts(frame) -> None:  # counted as frames stream in, so the recording is not read back for it
+        if frame.labels is not None:
+            seen.update(np.unique(frame.labels[frame.labels >= 0]).tolist())
+
     res = run_sim_scan(spec, seed=seed, sim=cfg.sim, robot=cfg.robot, camera=cfg.camera, scan=cfg.scan,
-                       record_to=out)
+                       record_to=out, on_frame=note_parts)
     cam = RecordedCamera(out)
     picked = [cam.load(i) for i in pick_evenly(len(cam), CONTACT_SHEET_FRAMES)]
     sheet = write_contact_sheet(out / "contact_sheet.png", picked, spec.part_names,
                                 f"{spec.name}, seed {seed}: {res.stats.frames} frames, {len(res.plan.views)} views "
                                 f"(SIMULATED: MuJoCo twin, ground-truth labels)")
-    seen = set()
-    for i in range(len(cam)):
-        labels = cam.load(i).labels
-        if labels is not None:
-            seen |= set(np.unique(labels[labels >= 0]).tolist())
     missing = [spec.parts[i].name for i in range(len(spec.parts)) if i not in seen]
     print(f"scan of {spec.name} (seed {seed}): {res.stats.frames} frames at {cfg.scan.fps:g} Hz over "
           f"{res.stats.duration_s:.1f} s simulated ({res.stats.wall_time_s:.1f} s wall), "
