@@ -46,7 +46,7 @@ def test_antipodal_on_library_objects(clouds, name):
         # fingertips clear of the table; the fingers (outside the closing region) are not inside the object
         R, o = gr.T_base_grasp.rotation, gr.position
         tips = o + np.array([s * gr.width_m / 2 * R[:, 1] for s in (-1, 1)])
-        assert tips[:, 2].min() >= cfg.table_z_m + cfg.antipodal.table_clearance_m - 1e-6
+        assert tips[:, 2].min() >= cfg.table_z_m + cfg.antipodal.fingertip_clearance_m - 1e-6
         fingers = o + np.array([s * (gr.width_m / 2 + g.finger_thickness_m / 2) * R[:, 1] - t * R[:, 0]
                                 for s in (-1, 1) for t in (0.0, gr.depth_m / 2, gr.depth_m)])
         assert not points_inside_object(c.spec, T_obj_base.apply(fingers), tol=0.0).any()
@@ -70,7 +70,7 @@ def test_antipodal_on_flat_lying_tools(name, at_least):
     assert ("level" in kinds) if name == "screwdriver" else any(k.endswith("+lift") for k in kinds), kinds
     for g in grasps:
         tips = g.position + np.array([s * g.width_m / 2 * g.closing_axis for s in (-1, 1)])
-        assert tips[:, 2].min() >= cfg.table_z_m + cfg.antipodal.table_clearance_m - 1e-6
+        assert tips[:, 2].min() >= cfg.table_z_m + cfg.antipodal.fingertip_clearance_m - 1e-6
 
 
 def test_level_axes_clamp_a_hexagonal_bar_at_its_edges():
@@ -106,9 +106,8 @@ def test_level_axes_clamp_a_hexagonal_bar_at_its_edges():
     assert np.all(cos_axis >= np.cos(GraspConfig().antipodal.friction_cone_rad))
 
 
-def test_nms_fill_up_and_torque_factor():
-    """NMS keeps distinct grasps; when fewer than min_candidates survive it refills with the smaller radius. The
-    torque factor lowers a grasp whose clamped bar lies along the torque axis."""
+def test_nms_fill_up():
+    """NMS keeps distinct grasps; when fewer than min_candidates survive it refills with the smaller radius."""
     from roboseg.grasping.antipodal import AntipodalProposer
 
     cfg = GraspConfig()
@@ -122,12 +121,41 @@ def test_nms_fill_up_and_torque_factor():
     assert keep == sorted(keep, key=lambda m: -score[m])
     sparse = AntipodalProposer(GraspConfig.model_validate({"antipodal": {"min_candidates": 0}}))
     assert len(sparse._nms(T, centres, score)) == 6  # every other one within 10 mm of a better one
-    # torque: centre of mass at the origin, grasp 0.12 m out along x; a bar along y (= the torque axis) rolls
-    P = np.zeros((1, 3))
-    C = np.array([[0.12, 0.0, 0.05], [0.12, 0.0, 0.05]])
-    bars = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-    s = prop._torque_score(P, C, bars, np.ones(2))
-    assert s[0] == pytest.approx(1.0 - cfg.antipodal.torque_penalty) and s[1] == pytest.approx(1.0)
+
+
+def test_torque_term_from_contact_patch_spread():
+    """Centre of mass (cloud centroid) at the origin, grasps 0.14 m out along x: the weight's torque is about y.
+    Vertical closing, contacts spread 30 mm along the lever (a handle's arm clamped across): the pressure couple
+    holds it, score 1. The same pads on a bar along y (the torque axis) only touch a line: it rolls, the score
+    drops to 1 / u with u = ratio * lever / 1 mm. A horizontal closing axis along y: torsional friction only."""
+    from roboseg.grasping.antipodal import MIN_PATCH_EXTENT_M, AntipodalProposer
+
+    cfg = GraspConfig()
+    a = cfg.antipodal
+    prop = AntipodalProposer(cfg)
+    lever = 0.14
+    P = np.array([[-0.1, 0.0, 0.0], [0.1, 0.0, 0.0]])  # centroid at the origin
+    C = np.tile([lever, 0.0, 0.05], (3, 1))
+    Y = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    along = np.linspace(-0.015, 0.015, 7)  # uniform: std * sqrt(12) = 35 mm span of 7 points 5 mm apart
+    rel, k_idx, plus = [], [], []
+    for k, direction in enumerate(([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])):
+        for side in (1.0, -1.0):
+            pts = along[:, None] * np.asarray(direction) + side * 0.006 * Y[k]
+            rel.append(pts)
+            k_idx += [k] * len(pts)
+            plus += [side > 0] * len(pts)
+    rel, k_idx, plus = np.concatenate(rel), np.asarray(k_idx), np.asarray(plus)
+    inside = np.ones((1, len(rel)), bool)
+    key = k_idx[None, :].copy()  # one approach, one depth: bin = axis
+    s = prop._torque_score(P, C, Y, rel, k_idx, plus, ~plus, np.ones(len(rel), bool), inside, key, (1, 3, 1))
+    assert s.shape == (1, 1, 3)
+    load = a.torque_weight_ratio * lever
+    spread = np.sqrt(12.0) * np.std(along)
+    assert s[0, 0, 0] == pytest.approx(min(1.0, spread / load))
+    assert s[0, 0, 1] == pytest.approx(1.0 / (load / MIN_PATCH_EXTENT_M))
+    assert s[0, 0, 2] == pytest.approx(1.0 / max(1.0, load / (2.0 * a.torsion_arm_m)))
+    assert s[0, 0, 0] > 5 * s[0, 0, 1]
 
 
 def test_antipodal_deterministic_and_seeded(clouds):

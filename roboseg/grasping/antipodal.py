@@ -79,10 +79,15 @@ SUPPORT_REFERENCE_FRACTION = 0.25
 # counts as a bar above this elongation [-].
 VERTICAL_AXIS_RAD = np.radians(30.0)
 MIN_BAR_ELONGATION = 0.5
+# Seed cells are drawn with weight SEED_FLAT_WEIGHT + (1 - largest eigenvalue of the cell's normal scatter): a
+# flat cell has weight SEED_FLAT_WEIGHT, a cell on a 6 mm handle tube ~0.2 [-].
+SEED_FLAT_WEIGHT = 0.02
 # Lifted contact lines clear the table by this much more than the minimum [m].
 LIFT_SLACK_M = 0.0005
 # Axis kinds are short strings ("pair", "outer", "thin", "edge", "level", with "+lift" for lifted copies).
 KIND_DTYPE = "<U16"
+# A contact patch counts as at least this long in the torque term (a point contact still holds a little) [m].
+MIN_PATCH_EXTENT_M = 0.001
 # Chunk size (pairs) of the vectorised per-candidate neighbourhoods, to bound memory.
 PAIR_CHUNK = 2_000_000
 
@@ -219,7 +224,7 @@ class AntipodalProposer(GraspProposer):
         f_uyz, f_r, b_uyz, b_r = _gripper_spheres(self.cfg.gripper)
         grid = _Grid(P, a.voxel_m, pad=float(max(f_r.max(), b_r.max())) + 2 * a.voxel_m, floor_z=self.cfg.table_z_m)
         t1 = time.perf_counter()
-        seeds = self._seeds(P, rng)
+        seeds = self._seeds(P, N, rng)
         C1, Y1, W1, outer = self._pairs(P, N, tree, seeds)
         (C2, Y2, W2), (C3, Y3, W3, E3) = self._thin(P, N, tree, seeds)
         C4, Y4, W4, E4 = self._level(P, N, tree, seeds)
@@ -262,7 +267,11 @@ class AntipodalProposer(GraspProposer):
         return np.asarray(down.points), _normalise(np.asarray(down.normals))
 
     # --- 2. seeds ----------------------------------------------------------------------------
-    def _seeds(self, P: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _seeds(self, P: np.ndarray, N: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Seed point indices: one random point per ``seed_spacing_m`` cell. With more cells than ``max_seeds``,
+        cells are drawn with a weight that grows with how much the surface normal turns inside them (handles,
+        rims, edges and other thin or curved parts, where parallel jaws find a hold), so a large smooth wall does
+        not take the seeds a small handle needs; fewer cells are topped up with random points."""
         a = self.cfg.antipodal
         cell = np.floor(P / a.seed_spacing_m).astype(np.int64)
         _, inv = np.unique(cell, axis=0, return_inverse=True)
@@ -270,9 +279,18 @@ class AntipodalProposer(GraspProposer):
         order = np.lexsort((rng.random(len(P)), inv))
         first = np.ones(len(order), bool)
         first[1:] = inv[order][1:] != inv[order][:-1]
-        seeds = np.sort(order[first])
+        seeds = order[first]  # one per cell, cell order
         if len(seeds) > a.max_seeds:
-            return np.sort(rng.choice(seeds, a.max_seeds, replace=False))
+            n_cells = len(seeds)
+            count = np.bincount(inv, minlength=n_cells).astype(np.float64)
+            # normal scatter per cell (sign-free): its largest eigenvalue is 1 on a flat patch, less where the
+            # normals turn; 1 - largest is the cell's curvature weight
+            scatter = np.stack([np.bincount(inv, weights=N[:, r] * N[:, c], minlength=n_cells)
+                                for r in range(3) for c in range(3)], axis=1).reshape(-1, 3, 3)
+            turn = 1.0 - np.linalg.eigvalsh(scatter / count[:, None, None])[:, -1]
+            w = SEED_FLAT_WEIGHT + np.clip(turn, 0.0, None)
+            return np.sort(rng.choice(seeds, a.max_seeds, replace=False, p=w / w.sum()))
+        seeds = np.sort(seeds)
         # small objects: top up with further random points, so they get as many tries as large ones
         rest = np.setdiff1d(np.arange(len(P)), seeds)
         extra = min(len(rest), a.max_seeds - len(seeds))
@@ -406,13 +424,13 @@ class AntipodalProposer(GraspProposer):
 
         On an object lying flat (a knife handle, a screwdriver), the contact line found at a seed's height may be so
         low that even the shallowest fingertip insertion would put the fingertips closer to the table than
-        ``table_clearance_m``. The same flanks can be clamped higher up: the copy moves the contact line up to
+        ``fingertip_clearance_m``. The same flanks can be clamped higher up: the copy moves the contact line up to
         where the shallowest insertion just clears the table (at most ``max_lift_m``); the contact counts of
         the closing region then decide whether there is still something to clamp there.
         """
         a = self.cfg.antipodal
         d_min = min(a.insertion_depths_m)
-        need = self.cfg.table_z_m + a.table_clearance_m + d_min + LIFT_SLACK_M - C[:, 2]
+        need = self.cfg.table_z_m + a.fingertip_clearance_m + d_min + LIFT_SLACK_M - C[:, 2]
         lift = (np.abs(Y[:, 2]) < 1e-9) & (need > 0.0) & (need <= a.max_lift_m)
         if not lift.any():
             return C, Y, Wp, kind, axis_cos
@@ -559,7 +577,9 @@ class AntipodalProposer(GraspProposer):
         # edge holds nothing; noise alone puts points there). A point that counts at one depth counts at every
         # larger one: bin it at the smallest, then cumsum.
         u_s = cs[:, None] * av[None] + sn[:, None] * bv[None]  # (n_phi, pairs), towards the fingertips
-        u = np.maximum(-u_s, u_s + a.contact_overlap_m)
+        overlap = np.where(np.char.startswith(kind, "edge"), min(a.edge_contact_overlap_m, a.contact_overlap_m),
+                           a.contact_overlap_m)[k_idx]
+        u = np.maximum(-u_s, u_s + overlap[None])
         in_z = np.abs(sn[:, None] * av[None] - cs[:, None] * bv[None]) <= h2
         d_first = np.searchsorted(depths, u, side="left")
         inside = in_z & (d_first < n_d)
@@ -576,6 +596,9 @@ class AntipodalProposer(GraspProposer):
         by_axis = np.isfinite(axis_cos)[None, None, :]
         s_plus = np.where(by_axis, n_plus, s_plus)
         s_minus = np.where(by_axis, n_minus, s_minus)
+        # torque the weight puts on each frame, and the pads' resistance to it from the spread of their contacts
+        s_torque = self._torque_score(P, C, Y, rel, k_idx, plus, minus, aligned | np.isfinite(axis_cos)[k_idx],
+                                      inside, key, (n_phi, K, n_d))
         table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
         contact_ok = (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points)
 
@@ -585,8 +608,8 @@ class AntipodalProposer(GraspProposer):
         # keep theirs)
         antip0 = np.minimum(s_plus / np.maximum(n_plus, 1), s_minus / np.maximum(n_minus, 1))
         antip0 = np.where(by_axis, 1.0, antip0)
-        prelim = np.where(table_ok & contact_ok, antip0 + np.minimum(s_plus, s_minus) / np.maximum(
-            a.min_contact_points, 1) * 1e-3, -np.inf)  # antipodality first, support breaks ties
+        prelim = np.where(table_ok & contact_ok, antip0 * s_torque + np.minimum(s_plus, s_minus) / np.maximum(
+            a.min_contact_points, 1) * 1e-3, -np.inf)  # antipodality (torque-weighted) first, support breaks ties
         flat = prelim.reshape(n_phi * n_d, K)
         n_keep = min(a.frames_per_axis, flat.shape[0])
         best = np.argpartition(-flat, n_keep - 1, axis=0)[:n_keep] if n_keep < flat.shape[0] else \
@@ -646,7 +669,7 @@ class AntipodalProposer(GraspProposer):
         s_clear = min_gap / margin
         wts = np.asarray(a.weights, dtype=np.float64)
         wts = wts / wts.sum()
-        s_torque = self._torque_score(P, C, bar, elongation)[ki]
+        s_torque = s_torque[pi, di, ki]
         sc = (wts[0] * s_antip + wts[1] * s_support + wts[2] * s_clear) * s_torque
         T = frame_from_axes(xf, Y[ki], origin)
         keep = self._nms(T, C[ki], sc)
@@ -707,28 +730,62 @@ class AntipodalProposer(GraspProposer):
         elongation = np.where(cnt >= 3, 1.0 - evals[:, 1] / np.maximum(evals[:, 2], 1e-12), 0.0)
         return evecs[:, :, 2], elongation
 
-    def _torque_score(self, P, C, bar, elongation) -> np.ndarray:
-        """Resistance to the weight's torque about an off-centre grasp, in [0, 1], per contact axis.
+    def _torque_score(self, P, C, Y, rel, k_idx, plus, minus, contact, inside, key, shape) -> np.ndarray:
+        """Resistance of every frame to the torque of the object's weight, in (0, 1], shape (n_phi, n_depth, K).
 
-        Lifting a grasp a horizontal lever ``l`` away from the centre of mass (the cloud centroid) loads the pads
-        with a torque about the horizontal axis t perpendicular to the lever. Flat pads clamping a bar resist a
-        torque across the bar through the pressure along the clamped length, but one about the bar's own axis only
-        by friction at the bar's radius: the bar rolls between them unless squeezed hard (a pot lifted by the
-        middle of its side handle tips away more easily than one held by the handle's arm). Score =
-        1 - torque_penalty * |t . bar| * elongation * min(1, l / torque_lever_m).
+        Lifting by a grasp a horizontal lever ``l`` from the centre of mass (estimated as the centroid of the
+        voxel-thinned cloud, i.e. of its surface) loads the pads with the torque ``W * l`` about the horizontal
+        axis t perpendicular to the lever. Its part about the closing axis y is held by the pads' torsional
+        friction (``torsion_arm_m`` per newton of grip per pad); its part in the pad plane by the pressure
+        couple: each pad can shift its centre of pressure across its contact patch, along d = y x t, so the
+        couple is at most ``F * (e+ + e-) / 2`` with e the patch extent along d (sqrt(12) x the standard deviation
+        of the contact points along d: the length of a uniform patch). A bar clamped across its length resists
+        (pot handle held by its arm), one whose own axis is t rolls between the pads (pot held by the middle of
+        its side handle). Utilisation u = W l |t_pad| / (F (e+ + e-) / 2) + W l |t_y| / (2 F torsion_arm_m), with
+        W / F = ``torque_weight_ratio``; score = 1 / max(1, u).
+
+        Contact points are counted at the smallest depth they fall in (``key``), then accumulated over depth,
+        as the contact counts are.
         """
         a = self.cfg.antipodal
-        lever = C - P.mean(axis=0)
+        n_phi, K, n_d = shape
+        lever = P.mean(axis=0)[None, :] - C
         lever[:, 2] = 0.0
         lever_len = np.linalg.norm(lever, axis=1)
-        t = _normalise(np.cross([0.0, 0.0, 1.0], lever))
-        roll = np.abs(np.sum(t * bar, axis=1)) * elongation * np.minimum(1.0, lever_len / a.torque_lever_m)
-        return np.clip(1.0 - a.torque_penalty * roll, 0.0, 1.0)
+        t = _normalise(np.cross(lever, [0.0, 0.0, 1.0]))
+        t_y = np.sum(t * Y, axis=1)
+        t_pad = t - t_y[:, None] * Y
+        t_pad_len = np.linalg.norm(t_pad, axis=1)
+        d = _normalise(np.cross(Y, t_pad))
+        pd = np.einsum("ij,ij->i", rel, d[k_idx])
+
+        def spread(mask):
+            m = inside & mask[None]
+            w = np.broadcast_to(pd, m.shape)[m]
+            bins = key[m]
+            size = n_phi * K * n_d
+
+            def acc(weights):
+                c = np.bincount(bins, weights=weights, minlength=size).reshape(n_phi, K, n_d).cumsum(axis=2)
+                return c.transpose(0, 2, 1)
+
+            n, s1, s2 = acc(None), acc(w), acc(w * w)
+            var = np.maximum(s2 / np.maximum(n, 1.0) - (s1 / np.maximum(n, 1.0)) ** 2, 0.0)
+            return np.where(n >= 2, np.sqrt(12.0 * var), 0.0)
+
+        extent = 0.5 * (spread(plus & contact) + spread(minus & contact))  # (n_phi, n_d, K)
+        load = a.torque_weight_ratio * lever_len
+        u = (load * t_pad_len)[None, None, :] / np.maximum(extent, MIN_PATCH_EXTENT_M) \
+            + (load * np.abs(t_y) / (2.0 * a.torsion_arm_m))[None, None, :]
+        return 1.0 / np.maximum(1.0, u)
 
     def _table_ok(self, C, Y, e1, e2, phis, depths, w_open) -> np.ndarray:
-        """(n_phi, n_depth, K) True where every gripper box stays above the table plus clearance."""
+        """(n_phi, n_depth, K) True where every gripper box stays above the table plus its clearance: the fingers
+        ``fingertip_clearance_m`` (narrow, force-limited pads may come close: a blade or a flat tool lying on the
+        table is only reachable that way), the palm and wrist ``table_clearance_m``."""
         a, g = self.cfg.antipodal, self.cfg.gripper
-        limit = self.cfg.table_z_m + a.table_clearance_m
+        finger_limit = self.cfg.table_z_m + a.fingertip_clearance_m
+        body_limit = self.cfg.table_z_m + a.table_clearance_m
         yz = np.abs(Y[:, 2])
         out = np.ones((len(phis), len(depths), len(C)), bool)
         for i, phi in enumerate(phis):
@@ -736,21 +793,21 @@ class AntipodalProposer(GraspProposer):
             xz = c * e1[:, 2] + s * e2[:, 2]
             zz = s * e1[:, 2] - c * e2[:, 2]
             for di, dep in enumerate(depths):
-                boxes = [  # (centre along x, centre along y, half x, half y, half z)
+                boxes = [  # (centre along x, centre along y, half x, half y, half z, table limit)
                     (dep - g.finger_depth_m / 2, w_open / 2 + g.finger_thickness_m / 2, g.finger_depth_m / 2,
-                     g.finger_thickness_m / 2, g.finger_height_m / 2),
+                     g.finger_thickness_m / 2, g.finger_height_m / 2, finger_limit),
                     (dep - g.finger_depth_m - g.palm_depth_m / 2, 0.0, g.palm_depth_m / 2, g.palm_width_m / 2,
-                     g.palm_height_m / 2),
+                     g.palm_height_m / 2, body_limit),
                     (dep - g.finger_depth_m - g.palm_depth_m - g.wrist_length_m / 2, 0.0, g.wrist_length_m / 2,
-                     g.wrist_width_m / 2, g.wrist_width_m / 2),
+                     g.wrist_width_m / 2, g.wrist_width_m / 2, body_limit),
                 ]
-                lowest = np.full(len(C), np.inf)
-                for cx, cy, hx, hy, hz in boxes:
+                ok = np.ones(len(C), bool)
+                for cx, cy, hx, hy, hz, limit in boxes:
                     base = C[:, 2] + cx * xz
                     spread = hx * np.abs(xz) + hy * yz + hz * np.abs(zz)
                     # fingers sit on both sides of the axis: the lower one counts
-                    lowest = np.minimum(lowest, base - np.abs(cy * Y[:, 2]) - spread)
-                out[i, di] = lowest >= limit
+                    ok &= base - np.abs(cy * Y[:, 2]) - spread >= limit
+                out[i, di] = ok
         return out
 
     def _nms(self, T: np.ndarray, centres: np.ndarray, score: np.ndarray) -> list[int]:

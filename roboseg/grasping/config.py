@@ -80,6 +80,10 @@ class AntipodalConfig(Section):
                                      description="contact points count only this far behind the fingertips (a "
                                                  "pad grazing a surface with its tip edge holds nothing; depth "
                                                  "noise alone puts points there) [m]")
+    edge_contact_overlap_m: float = Field(0.001, ge=0.0,
+                                          description="contact_overlap_m for edge axes: a sheet's edge (a blade "
+                                                      "lying flat) is only the sheet's thickness high, and the map "
+                                                      "holds its top face only [m]")
     collision_margin_m: float = Field(0.005, ge=0.0,
                                       description="clearance the fingers (exact box test) and the palm and wrist "
                                                   "(distance field quantised to voxel_m) must keep from the cloud "
@@ -87,7 +91,14 @@ class AntipodalConfig(Section):
                                                   "motion.collision.environment_margin_m [m]")
     finger_clearance_m: float = Field(0.010, ge=0.0,
                                       description="extra opening on each side before closing [m]")
-    table_clearance_m: float = Field(0.006, ge=0.0, description="min gap between gripper boxes and the table [m]")
+    table_clearance_m: float = Field(0.006, ge=0.0, description="min gap between the palm and wrist boxes and the "
+                                                                "table [m]")
+    fingertip_clearance_m: float = Field(0.0055, ge=0.0,
+                                         description="min gap between the finger boxes and the table: the motion "
+                                                     "planner's motion.collision.environment_margin_m (5 mm), "
+                                                     "which checks the fingers against the table, plus slack; "
+                                                     "less than the palm's table_clearance_m, since thin fingers "
+                                                     "reach down to a blade or tool lying flat [m]")
     table_band_m: float = Field(0.004, ge=0.0, description="points below table + this are treated as table [m]")
     nms_distance_m: float = Field(0.010, gt=0.0, description="pose NMS: translation radius [m]")
     nms_angle_rad: float = Field(math.radians(30.0), gt=0.0, description="pose NMS: rotation radius [rad]")
@@ -102,14 +113,17 @@ class AntipodalConfig(Section):
                                      "mean is multiplied by the torque term (a grasp whose clamped bar lies along "
                                      "the axis of the torque the object's weight puts on it rolls and drops it, "
                                      "however antipodal; centre of mass = cloud centroid) [-]")
-    torque_lever_m: float = Field(0.05, gt=0.0, description="lever arm (grasp to cloud centroid, horizontal) at "
-                                                            "which the torque term counts fully [m]")
-    torque_penalty: float = Field(0.5, ge=0.0, le=1.0,
-                                  description="how much a grasp whose clamped bar lies fully along the torque axis "
-                                              "loses (squeezed hard enough, friction at the bar's radius still "
-                                              "holds it) [-]")
+    torque_weight_ratio: float = Field(0.15, gt=0.0,
+                                       description="object weight the torque term assumes, as a share of the grip "
+                                                   "force (0.15: a 1.5 kg pot held with 100 N); the term ranks "
+                                                   "grasps by how well their contact patches resist the weight's "
+                                                   "torque about them [-]")
+    torsion_arm_m: float = Field(0.005, gt=0.0,
+                                 description="torsional friction moment of one pad per newton of grip force "
+                                             "(about 2/3 x friction coefficient x contact patch radius) [m]")
     torque_radius_m: float = Field(0.015, gt=0.0, description="radius of the surface patch whose principal axis "
-                                                              "is the clamped bar's direction (torque term) [m]")
+                                                              "is the clamped bar's direction (a vertical "
+                                                              "closing axis starts its approaches along it) [m]")
 
     @field_validator("insertion_depths_m")
     @classmethod
