@@ -18,6 +18,7 @@ import numpy as np
 from roboseg.errors import RoboSegError
 from roboseg.geometry.transforms import Transform
 from roboseg.grasping.grasp import Grasp
+from roboseg.motion.execution import ExecutionConfig
 
 log = logging.getLogger(__name__)
 
@@ -32,10 +33,11 @@ CARTESIAN_STEP_M = 0.01
 TCP_SPEED_MPS = 0.05
 CLOSE_TIME_S = 1.2
 HOLD_TIME_S = 0.5
-# Closing force limit [N]: a firm grip, 0.43 of a Robotiq 2F-85's 235 N. A 1.5 kg pot lifted by one side handle
-# (centre of mass ~0.14 m out) loads a 6 mm handle bar with ~2 N m; pads of friction 1.5 squeezing it resist
+# Closing force limit [N]: the pipeline's own (``ExecutionConfig.grip_force_n``, 100 N: 0.43 of a Robotiq 2F-85's
+# 235 N and the safety limit's default), so the trials measure what a run executes. A 1.5 kg pot lifted by one side
+# handle (centre of mass ~0.14 m out) loads a 6 mm handle bar with ~2 N m; pads of friction 1.5 squeezing it resist
 # rolling with about 2 * mu * F * r = 2 * 1.5 * 100 N * 0.006 m = 1.8 N m, plus the pressure along any clamped arm.
-CLOSE_FORCE_N = 100.0
+CLOSE_FORCE_N = float(ExecutionConfig.model_fields["grip_force_n"].default)
 # Extra opening before closing, beyond the grasp's own width, capped at the stroke [m].
 OPENING_MARGIN_M = 0.0
 

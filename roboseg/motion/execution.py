@@ -35,7 +35,11 @@ log = logging.getLogger(__name__)
 class ExecutionConfig(Section):
     """Grasp execution and lift verification."""
 
-    grip_force_n: float = Field(40.0, gt=0, description="closing force limit [N]")
+    grip_force_n: float = Field(100.0, gt=0,
+                                description="closing force limit [N]: the force the twin grasp trials are measured "
+                                            "with (roboseg.grasping.twin_trial) and the real profile's "
+                                            "safety.max_gripper_force_n; a 1.5 kg pot lifted by one side "
+                                            "handle needs about this much")
     grip_speed_mps: float = Field(0.05, gt=0, description="closing speed [m/s]")
     open_speed_mps: float = Field(0.08, gt=0, description="opening speed [m/s]")
     hold_s: float = Field(1.0, ge=0, description="how long the lifted object is held before verifying [s]")
