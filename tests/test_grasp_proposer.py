@@ -253,3 +253,56 @@ def test_anygrasp_missing_sdk_checkpoint_licence(tmp_path, monkeypatch):
     cfg.anygrasp.checkpoint_path = str(ckpt)
     with pytest.raises(LicenseError, match="licence"):
         make_proposer("anygrasp", cfg).propose(np.ones((5, 3)))
+
+
+def test_seed_cells_favour_curved_parts():
+    """A 6 mm bar beside a large flat plate: with more seed cells than max_seeds, the bar's cells (whose normals
+    turn) are drawn far more often than the plate's, so a small handle next to a large wall still gets seeds."""
+    from roboseg.grasping.antipodal import AntipodalProposer
+
+    g = np.arange(0.0, 0.3, 0.004)
+    plate = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    plate = np.column_stack([plate, np.full(len(plate), 0.05)])
+    theta = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+    xs = np.arange(0.0, 0.1, 0.004)
+    radial = np.stack([np.zeros_like(theta), np.cos(theta), np.sin(theta)], axis=1)
+    bar = np.concatenate([np.array([x + 0.1, 0.35, 0.05]) + 0.006 * radial for x in xs])
+    P = np.concatenate([plate, bar])
+    N = np.concatenate([np.tile([0.0, 0.0, 1.0], (len(plate), 1)), np.tile(radial, (len(xs), 1))])
+    on_bar = np.arange(len(P)) >= len(plate)
+    prop = AntipodalProposer(GraspConfig())
+    a = prop.cfg.antipodal
+    seeds = prop._seeds(P, N, np.random.default_rng(0))
+    assert len(seeds) == a.max_seeds and len(np.unique(seeds)) == len(seeds)
+    cells = np.unique(np.floor(P / a.seed_spacing_m).astype(int), axis=0, return_inverse=True)[1].reshape(-1)
+    # share of each surface's cells that got a seed (one seed per cell); drawn uniformly, both would be ~1/3
+    bar_seeded = on_bar[seeds].sum() / len(np.unique(cells[on_bar]))
+    plate_seeded = (~on_bar[seeds]).sum() / len(np.unique(cells[~on_bar]))
+    uniform = a.max_seeds / len(np.unique(cells))
+    assert plate_seeded < uniform < 0.4 and bar_seeded > 0.7, (bar_seeded, plate_seeded, uniform)
+    assert np.array_equal(seeds, prop._seeds(P, N, np.random.default_rng(0)))  # seeded
+
+
+def test_table_clearance_of_fingers_and_palm():
+    """Fingers may come within fingertip_clearance_m of the table, the palm and wrist only table_clearance_m."""
+    from roboseg.grasping.antipodal import AntipodalProposer
+
+    cfg = GraspConfig()
+    a, g = cfg.antipodal, cfg.gripper
+    prop = AntipodalProposer(cfg)
+    Y = np.array([[0.0, 1.0, 0.0]])
+    e1 = np.array([[0.0, 0.0, -1.0]])  # phi = 0: top-down approach
+    e2 = np.cross(Y, e1)  # phi = pi / 2: horizontal approach, finger height vertical
+    depth = 0.004
+    w = np.array([0.03])
+
+    def ok(z_contact, phi):
+        C = np.array([[0.4, 0.0, cfg.table_z_m + z_contact]])
+        return bool(prop._table_ok(C, Y, e1, e2, np.array([phi]), np.array([depth]), w)[0, 0, 0])
+
+    tip = a.fingertip_clearance_m + depth  # top-down: the fingertips are the lowest point
+    assert ok(tip + 1e-4, 0.0) and not ok(tip - 1e-4, 0.0)
+    # side approach: the lower face of the palm or the wrist behind it is the lowest
+    palm = a.table_clearance_m + max(g.palm_height_m, g.wrist_width_m) / 2
+    assert ok(palm + 1e-4, np.pi / 2) and not ok(palm - 1e-4, np.pi / 2)
+    assert a.fingertip_clearance_m < a.table_clearance_m
