@@ -4,8 +4,9 @@ Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
 1. Drop table points (z below ``table_z + table_band``), thin the cloud to ``voxel_m`` (Open3D) and estimate
    normals (Open3D, hybrid radius search) unless the caller supplies them. Normals need no consistent sign.
 2. Contact seeds: one random point per ``seed_spacing_m`` cell, so small parts (handles) get seeds as well as
-   large ones; at most ``max_seeds``, topped up with random points on small objects (seeded generator: the result
-   is deterministic for a seed).
+   large ones; at most ``max_seeds`` cells, drawn with a weight that grows with how much the normals turn inside
+   the cell (a handle tube beside a large smooth pot wall keeps its seeds), topped up with random points on small
+   objects (seeded generator: the result is deterministic for a seed).
 3. Contact axes: march from each seed along +n and -n; the first surface met (KD-tree nearest point within a
    voxel of the ray) is the opposite contact q if both normals lie in the friction cone about the axis p->q and
    the gripper can open that wide ("pair"); the last surface met within reach, past a gap, gives a grasp that
@@ -16,15 +17,19 @@ Pipeline (all vectorised with NumPy, one KD-tree for the cloud):
 4. Frames: for every contact axis, ``approach_directions`` approach directions around it (the first one as close
    to top-down as the axis allows) and each of ``insertion_depths_m`` (fingertips that far past the contact line).
 5. Rejection: the space each finger goes into must be free, not the inside of a solid (from there, some ray must
-   leave the cloud's bounding box without crossing the dilated occupied voxels); no gripper box may go below the
-   table; both fingers need contacts (at least ``contact_overlap_m`` behind the fingertips); then, for those frames
-   only, the palm and wrist (snug spheres looked up in the cloud's Euclidean distance field) and the fingers (an
+   leave the cloud's bounding box without crossing the dilated occupied voxels); the fingers must keep
+   ``fingertip_clearance_m`` from the table, the palm and wrist ``table_clearance_m``; both fingers need contacts
+   (at least ``contact_overlap_m`` behind the fingertips, ``edge_contact_overlap_m`` on a sheet's edge); then, for
+   those frames only, the palm and wrist (snug spheres looked up in the cloud's Euclidean distance field) and the fingers (an
    exact box test, as the motion planner's collision checker does it) must keep ``collision_margin_m`` from the
    cloud outside the closing region.
 6. Score in [0, 1] = weighted antipodality (share of the points at both fingers whose normals lie in the friction
    cone), contact support (such points at both fingers) and clearance (gap around the fingers), times the torque
-   term: a clamped bar that lies along the axis of the torque the object's weight exerts about an off-centre grasp
-   rolls between flat pads (a pot held by the middle of its side handle tips away), one across it does not.
+   term (``_torque_score``): the weight's torque about an off-centre grasp (centre of mass: the cloud centroid)
+   against what the pads resist, the pressure couple over the spread of their contact points and torsional
+   friction. A bar whose own axis is the torque axis rolls between flat pads (a pot held by the middle of its side
+   handle tips away); one clamped across it does not. The same term ranks the frames of each axis before the
+   collision tests.
 7. Greedy pose NMS (translation and rotation radius; a grasp turned half a turn about its approach is the same
    grasp), refilled with a smaller radius when fewer than ``min_candidates`` survive, and the top N, best first.
 
@@ -274,7 +279,10 @@ class AntipodalProposer(GraspProposer):
         not take the seeds a small handle needs; fewer cells are topped up with random points."""
         a = self.cfg.antipodal
         cell = np.floor(P / a.seed_spacing_m).astype(np.int64)
-        _, inv = np.unique(cell, axis=0, return_inverse=True)
+        cell -= cell.min(axis=0)
+        span = cell.max(axis=0) + 1
+        # one integer per cell, in the lexicographic (x, y, z) order np.unique(axis=0) would give, but faster
+        _, inv = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2], return_inverse=True)
         inv = inv.reshape(-1)
         order = np.lexsort((rng.random(len(P)), inv))
         first = np.ones(len(order), bool)
@@ -285,8 +293,9 @@ class AntipodalProposer(GraspProposer):
             count = np.bincount(inv, minlength=n_cells).astype(np.float64)
             # normal scatter per cell (sign-free): its largest eigenvalue is 1 on a flat patch, less where the
             # normals turn; 1 - largest is the cell's curvature weight
-            scatter = np.stack([np.bincount(inv, weights=N[:, r] * N[:, c], minlength=n_cells)
-                                for r in range(3) for c in range(3)], axis=1).reshape(-1, 3, 3)
+            scatter = np.empty((n_cells, 3, 3))
+            for r, c in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+                scatter[:, r, c] = scatter[:, c, r] = np.bincount(inv, weights=N[:, r] * N[:, c], minlength=n_cells)
             turn = 1.0 - np.linalg.eigvalsh(scatter / count[:, None, None])[:, -1]
             w = SEED_FLAT_WEIGHT + np.clip(turn, 0.0, None)
             return np.sort(rng.choice(seeds, a.max_seeds, replace=False, p=w / w.sum()))
@@ -598,7 +607,7 @@ class AntipodalProposer(GraspProposer):
         s_minus = np.where(by_axis, n_minus, s_minus)
         # torque the weight puts on each frame, and the pads' resistance to it from the spread of their contacts
         s_torque = self._torque_score(P, C, Y, rel, k_idx, plus, minus, aligned | np.isfinite(axis_cos)[k_idx],
-                                      inside, key, (n_phi, K, n_d))
+                                      inside, key, (n_phi, K, n_d), counts=(s_plus, s_minus))
         table_ok = self._table_ok(C, Y, e1, e2, phis, depths, w_open)
         contact_ok = (s_plus >= a.min_contact_points) & (s_minus >= a.min_contact_points)
 
@@ -730,7 +739,8 @@ class AntipodalProposer(GraspProposer):
         elongation = np.where(cnt >= 3, 1.0 - evals[:, 1] / np.maximum(evals[:, 2], 1e-12), 0.0)
         return evecs[:, :, 2], elongation
 
-    def _torque_score(self, P, C, Y, rel, k_idx, plus, minus, contact, inside, key, shape) -> np.ndarray:
+    def _torque_score(self, P, C, Y, rel, k_idx, plus, minus, contact, inside, key, shape,
+                      counts=None) -> np.ndarray:
         """Resistance of every frame to the torque of the object's weight, in (0, 1], shape (n_phi, n_depth, K).
 
         Lifting by a grasp a horizontal lever ``l`` from the centre of mass (estimated as the centroid of the
@@ -745,7 +755,7 @@ class AntipodalProposer(GraspProposer):
         W / F = ``torque_weight_ratio``; score = 1 / max(1, u).
 
         Contact points are counted at the smallest depth they fall in (``key``), then accumulated over depth,
-        as the contact counts are.
+        as the contact counts are; ``counts`` (plus, minus), when given, are those counts (n_phi, n_depth, K).
         """
         a = self.cfg.antipodal
         n_phi, K, n_d = shape
@@ -759,7 +769,7 @@ class AntipodalProposer(GraspProposer):
         d = _normalise(np.cross(Y, t_pad))
         pd = np.einsum("ij,ij->i", rel, d[k_idx])
 
-        def spread(mask):
+        def spread(mask, n):
             m = inside & mask[None]
             w = np.broadcast_to(pd, m.shape)[m]
             bins = key[m]
@@ -769,11 +779,13 @@ class AntipodalProposer(GraspProposer):
                 c = np.bincount(bins, weights=weights, minlength=size).reshape(n_phi, K, n_d).cumsum(axis=2)
                 return c.transpose(0, 2, 1)
 
-            n, s1, s2 = acc(None), acc(w), acc(w * w)
+            n = acc(None) if n is None else n
+            s1, s2 = acc(w), acc(w * w)
             var = np.maximum(s2 / np.maximum(n, 1.0) - (s1 / np.maximum(n, 1.0)) ** 2, 0.0)
             return np.where(n >= 2, np.sqrt(12.0 * var), 0.0)
 
-        extent = 0.5 * (spread(plus & contact) + spread(minus & contact))  # (n_phi, n_d, K)
+        n_plus, n_minus = (None, None) if counts is None else counts
+        extent = 0.5 * (spread(plus & contact, n_plus) + spread(minus & contact, n_minus))  # (n_phi, n_d, K)
         load = a.torque_weight_ratio * lever_len
         u = (load * t_pad_len)[None, None, :] / np.maximum(extent, MIN_PATCH_EXTENT_M) \
             + (load * np.abs(t_y) / (2.0 * a.torsion_arm_m))[None, None, :]
