@@ -203,7 +203,38 @@ def run_speed(args) -> None:
                              "fps": FPS, "runs": runs, "geometry_stages": stages})
 
 
+# Pose error is reported as the displacement of a point this far in front of the camera (an object at scan
+# distance): it combines the translation and the rotation error the way the map sees them [m].
+POSE_ERROR_DEPTH_M = 0.35
+
+
+def pose_errors(poses, frames) -> dict:
+    """Mean / p95 error of the fused poses against the twin's true camera poses (mm at 0.35 m, deg)."""
+    true = {f.index: f.T_base_cam_true for f in frames if f.T_base_cam_true is not None}
+    point = np.array([0.0, 0.0, POSE_ERROR_DEPTH_M, 1.0])
+    mm, deg = [], []
+    for index, _status, T in poses:
+        if index not in true:
+            continue
+        Tt = true[index].matrix
+        mm.append(np.linalg.norm((T.matrix @ point - Tt @ point)[:3]) * 1e3)
+        c = (np.trace(T.rotation.T @ Tt[:3, :3]) - 1.0) / 2.0
+        deg.append(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    if not mm:
+        return {}
+    return {"pose_error_mm_mean": float(np.mean(mm)), "pose_error_mm_p95": float(np.percentile(mm, 95)),
+            "pose_error_deg_mean": float(np.mean(deg)), "pose_error_deg_p95": float(np.percentile(deg, 95))}
+
+
+_MAP_METRICS = ("miou", "coverage_miou", "accuracy_mm", "completeness_mm", "chamfer_mm", "f1_5mm", "f1_10mm")
+
+
 def run_objects(args) -> None:
+    """Per object and pose source: pose error against the twin's truth, and the map metrics as the mean over
+    ``--segmenter-seeds`` runs (the simulated segmenter's noise moves a small part's IoU by about +-0.01 from run
+    to run, as much as the pose source does; ``--true-poses`` adds a reference row mapped with the true poses)."""
+    import dataclasses
+
     from roboseg.mapping.config import MapperConfig
     from roboseg.mapping.pipeline import map_frames
     from roboseg.metrics import evaluate_map, load_gt_surface
@@ -212,25 +243,44 @@ def run_objects(args) -> None:
 
     table = []
     objects = args.object or list_objects()
+    seg_seeds = [args.seed + k for k in range(args.segmenter_seeds)]
     for obj in objects:
         rec = _record(obj, args.seed, Path(args.scans) / f"{obj}_s{args.seed}")
         meta, frames = _load_frames(rec, None)
         gt = load_gt_surface(rec / "gt_surface.ply", meta["part_names"])
-        for src in POSE_SOURCES:
-            cfg = MapperConfig(pose_source=src)
-            seg = SimSegmenter(part_names=meta["part_names"], seed=args.seed)
-            res = map_frames(frames, cfg, seg, list(dict.fromkeys(meta["part_names"])))
-            m = evaluate_map(res.map, gt)
-            row = {"object": obj, "pose_source": src, "frames": len(frames),
+        variants = [(src, src, frames) for src in POSE_SOURCES]
+        if args.true_poses:
+            variants.append(("true_poses", "kinematic",
+                             [dataclasses.replace(f, T_base_cam=f.T_base_cam_true) for f in frames]))
+        for name, src, fr in variants:
+            runs = []
+            for seg_seed in seg_seeds:
+                cfg = MapperConfig(pose_source=src)
+                seg = SimSegmenter(part_names=meta["part_names"], seed=seg_seed)
+                res = map_frames(fr, cfg, seg, list(dict.fromkeys(meta["part_names"])))
+                runs.append((evaluate_map(res.map, gt), res))
+            m0, res0 = runs[0]
+            perr = pose_errors(res0.poses, frames)
+            st = res0.status
+            row = {"object": obj, "pose_source": name, "frames": len(frames), "segmenter_seeds": seg_seeds,
                    "hand_eye_error_m_rad": meta.get("hand_eye_error_m_rad"),
-                   **{k: m[k] for k in ("miou", "iou_per_part", "coverage_miou", "accuracy_mm", "completeness_mm",
-                                        "chamfer_mm", "f1_5mm", "f1_10mm", "instances_per_part")},
-                   "odometry_rejected": res.status.odometry_rejected, "odometry_failed": res.status.odometry_failed,
-                   "keyframes_done": res.status.keyframes_done, "wall_s": res.wall_s}
+                   **{k: float(np.mean([m[k] for m, _ in runs])) for k in _MAP_METRICS},
+                   "miou_per_seed": [m["miou"] for m, _ in runs],
+                   "miou_std": float(np.std([m["miou"] for m, _ in runs])),
+                   "iou_per_part": {p: float(np.mean([m["iou_per_part"][p] for m, _ in runs]))
+                                    for p in m0["iou_per_part"]},
+                   "instances_per_part": m0["instances_per_part"],
+                   **perr, "hand_eye_refinement": st.hand_eye_refinement,
+                   "hand_eye_correction_mm_deg": [st.hand_eye_correction_mm, st.hand_eye_correction_deg],
+                   "hand_eye_anchors": st.hand_eye_anchors,
+                   "odometry_rejected": st.odometry_rejected, "odometry_failed": st.odometry_failed,
+                   "keyframes_done": st.keyframes_done, "wall_s": float(np.mean([r.wall_s for _, r in runs]))}
             table.append(row)
-            print(f"{obj:18s} {src:9s} mIoU {m['miou']:.3f} cov {m['coverage_miou']:.3f} acc {m['accuracy_mm']:.2f} "
-                  f"comp {m['completeness_mm']:.2f} F1@5 {m['f1_5mm']:.3f} F1@10 {m['f1_10mm']:.3f} "
-                  f"inst {m['instances_per_part']}", flush=True)
+            print(f"{obj:18s} {name:10s} pose {perr.get('pose_error_mm_mean', float('nan')):.2f} mm "
+                  f"mIoU {row['miou']:.3f}+-{row['miou_std']:.3f} cov {row['coverage_miou']:.3f} "
+                  f"acc {row['accuracy_mm']:.2f} comp {row['completeness_mm']:.2f} F1@5 {row['f1_5mm']:.3f} "
+                  f"F1@10 {row['f1_10mm']:.3f} inst {m0['instances_per_part']} hand-eye {st.hand_eye_refinement} "
+                  f"{st.hand_eye_correction_mm:.2f} mm {st.hand_eye_correction_deg:.3f} deg", flush=True)
         del frames
         gc.collect()
     write_results("mapper_objects", {"seed": args.seed, "rows": table})
@@ -244,6 +294,10 @@ def main(argv=None) -> None:
     p.add_argument("--object", action="append", help="with --objects: only these objects (repeatable)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scans", default=str(DEFAULT_OBJECT_SCANS), help="with --objects: folder of recorded scans")
+    p.add_argument("--segmenter-seeds", type=int, default=3, help="with --objects: map metrics are the mean over "
+                                                                  "this many simulated-segmenter seeds")
+    p.add_argument("--true-poses", action="store_true", help="with --objects: add a reference row mapped with "
+                                                             "the twin's true camera poses")
     args = p.parse_args([] if argv is None else argv)  # `python -m benchmarks` calls main() with no arguments
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
                         datefmt="%H:%M:%S")

@@ -75,8 +75,57 @@ class OdometryConfig(Section):
     max_correction_m: float = Field(0.005, gt=0, description="gate: reject a pose that differs from the kinematic "
                                                              "prior by more than this translation [m]")
     max_correction_deg: float = Field(1.0, gt=0, description="gate: ... or by more than this rotation [deg]")
+    refined_max_correction_m: float = Field(0.001, gt=0, description="gate once the hand-eye refinement has "
+                                                                     "settled: the prior is then good to about "
+                                                                     "the per-view noise [m]")
+    refined_max_correction_deg: float = Field(0.2, gt=0, description="... rotation [deg]")
     anchor_gain: float = Field(0.2, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
                                                             "difference removed per frame, bounding drift [-]")
+
+
+class HandEyeRefinementConfig(Section):
+    """Online hand-eye refinement of the image-based pose sources (see ``roboseg.mapping.hand_eye``)."""
+
+    enabled: bool = Field(True, description="pose sources odometry and fused: estimate the constant hand-eye "
+                                            "correction from the scan's views and apply it (kinematic: never)")
+    anchor_rotation_deg: float = Field(10.0, gt=0, description="a frame becomes an anchor view when its camera "
+                                                               "orientation differs from every anchor by this [deg]")
+    min_anchors: int = Field(3, ge=2, description="anchors before the first solve [-]")
+    max_anchors: int = Field(20, ge=2, description="anchors kept (later frames add none) [-]")
+    pair_neighbours: int = Field(8, ge=1, description="each anchor is paired with this many anchors closest in "
+                                                      "orientation (the solve grows linearly with anchors) [-]")
+    stride_px: int = Field(4, ge=1, description="pixel stride of an anchor's back-projection [px]")
+    downsample_m: float = Field(0.002, gt=0, description="voxel downsampling of an anchor cloud [m]")
+    normal_radius_m: float = Field(0.008, gt=0, description="normal estimation radius [m]")
+    min_anchor_points: int = Field(500, ge=10, description="fewer workspace points: the frame is no anchor [-]")
+    points_per_anchor: int = Field(400, ge=10, description="residual points an anchor contributes per pair [-]")
+    pair_max_rotation_deg: float = Field(75.0, gt=0, le=180, description="views farther apart in orientation "
+                                                                         "share too little surface to pair [deg]")
+    association_m: tuple[float, ...] = Field((0.006, 0.004, 0.003), min_length=1,
+                                             description="nearest-neighbour association distance per level, "
+                                                         "coarse to fine [m]")
+    iterations_per_level: int = Field(3, ge=1, description="Gauss-Newton iterations per association level [-]")
+    iterations_after_settle: int = Field(2, ge=1, description="iterations of a solve once settled (warm start, "
+                                                              "finest association only) [-]")
+    huber_m: float = Field(0.001, gt=0, description="Huber delta of the point-to-plane residual [m]")
+    anchor_pose_sd_m: float = Field(2.5e-4, gt=0, description="expected pose noise of one view at the camera "
+                                                            "(encoders, timing), absorbed per anchor [m]")
+    anchor_pose_sd_deg: float = Field(0.05, gt=0, description="... its rotation [deg]")
+    prior_sd_m: float = Field(0.003, gt=0, description="expected hand-eye calibration error (prior of the "
+                                                       "correction: unobserved directions stay at zero) [m]")
+    prior_sd_deg: float = Field(0.5, gt=0, description="... its rotation [deg]")
+    settle_sd_m: float = Field(7e-4, gt=0, description="apply once the translation sd (marginal, per axis) is "
+                                                       "below this [m]")
+    settle_sd_deg: float = Field(0.08, gt=0, description="... and the rotation sd below this [deg]")
+    settle_change_m: float = Field(5e-4, gt=0, description="... and the estimate moved less than this since the "
+                                                           "previous anchor [m]")
+    settle_change_deg: float = Field(0.08, gt=0, description="... and turned less than this [deg]")
+    max_correction_m: float = Field(0.01, gt=0, description="a larger correction is refused (recalibrate) [m]")
+    max_correction_deg: float = Field(2.0, gt=0, description="a larger rotation correction is refused [deg]")
+    hold_max_frames: int = Field(150, ge=0, description="frames held back (not fused) until the correction "
+                                                        "settles; when full they are fused uncorrected "
+                                                        "(~2.5 MB each at 640x480) [-]")
+    seed: int = Field(0, description="seed of the residual point sampling [-]")
 
 
 class KeyframeConfig(Section):
@@ -119,6 +168,7 @@ class MapperConfig(Section):
                                                              "(FK x hand-eye), 'odometry', or 'fused'")
     tsdf: TSDFConfig = Field(default_factory=TSDFConfig)
     odometry: OdometryConfig = Field(default_factory=OdometryConfig)
+    hand_eye: HandEyeRefinementConfig = Field(default_factory=HandEyeRefinementConfig)
     keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig)
     voting: VotingConfig = Field(default_factory=VotingConfig)
     frame_queue_size: int = Field(90, ge=1, description="frames waiting for the geometry stream; beyond, the "

@@ -2,7 +2,7 @@
 
 Pose sources (``mapper.pose_source``):
 
-- ``kinematic``: the frame's T_base_cam (forward kinematics x hand-eye), as is.
+- ``kinematic``: the frame's T_base_cam (forward kinematics x hand-eye), as is (never refined: the baseline).
 - ``odometry``: Open3D tensor RGB-D odometry (``rgbd_odometry_multi_scale``) of the frame against a reference
   frame, initialised with the *kinematic* relative motion since that reference; the result is chained onto the
   reference's estimated pose. A failed solve (singular system, too few associations) falls back to the seed.
@@ -24,8 +24,11 @@ pose, mean over the 469-frame mug scan; kinematic 1.50 mm): the twin's moving ar
 term (hybrid, ungated, reference every frame: 40 mm mean drift), point-to-plane chained every frame drifts too
 (35 mm), point-to-plane against a reference renewed every 5 frames stays at 2.5 mm; gated (5 mm / 1 deg) it is
 1.55 mm, fused (gain 0.2) 1.53 mm (kitchen knife, flat on the table: 2.21 / 1.81 mm; kinematic 1.50 mm). A
-constant hand-eye error cannot be removed by odometry, only the frame-to-frame jitter around it, so on the twin
-the image-based sources match the kinematic one rather than beat it. The images are cropped to the workspace
+constant hand-eye error cannot be removed by frame-to-frame odometry, only the jitter around it: that is the job of
+the online hand-eye refinement (:mod:`roboseg.mapping.hand_eye`, ``mapper.hand_eye``), which both image-based
+sources use. Once it has settled, the prior is ``T_base_cam @ D`` and the gate narrows to
+``refined_max_correction_m`` / ``refined_max_correction_deg``: the prior is then good to the per-view noise, and
+point-to-plane odometry on a scene that is mostly a plane (a knife lying flat) slides more than that. The images are cropped to the workspace
 and downscaled (``odometry.scale``) before the solve, which runs on every ``solve_every``-th frame.
 """
 
@@ -97,6 +100,20 @@ class PoseTracker:
         self._criteria = None
         self._method = None
         self._params = None
+        #: Hand-eye correction D (camera -> camera, from :mod:`roboseg.mapping.hand_eye`): the prior of every
+        #: frame is ``T_base_cam @ D``. None: the frame's pose as given.
+        self.hand_eye: Transform | None = None
+
+    def set_hand_eye(self, D: Transform | None) -> None:
+        """Apply a (new) hand-eye correction to the kinematic prior; the odometry chain restarts from it."""
+        self.hand_eye = D
+        self.reset()
+
+    def prior(self, frame: RGBDFrame) -> Transform:
+        """The kinematic prior of a frame: its T_base_cam, corrected by the hand-eye refinement when set."""
+        if self.hand_eye is None:
+            return frame.T_base_cam
+        return (frame.T_base_cam @ self.hand_eye.renamed("cam", "cam")).renamed("base", "cam")
 
     # --- setup ----------------------------------------------------------------------------------------------
     def _setup(self, intr: CameraIntrinsics) -> None:
@@ -118,7 +135,7 @@ class PoseTracker:
         self._params = od.OdometryLossParams(self.cfg.depth_outlier_m, self.cfg.depth_huber_m,
                                              self.cfg.intensity_huber)
 
-    def _prepare(self, frame: RGBDFrame, T_est: Transform) -> _OdometryImage:
+    def _prepare(self, frame: RGBDFrame, T_est: Transform, T_kin: Transform) -> _OdometryImage:
         import cv2
 
         o3d = self._o3d
@@ -142,7 +159,7 @@ class PoseTracker:
             col = o3d.core.Tensor(np.ascontiguousarray(colour, dtype=np.float32) / np.float32(255.0))
         rgbd = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(col),
                                         o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(depth))))
-        return _OdometryImage(rgbd, T_est, frame.T_base_cam, int(np.count_nonzero(depth)))
+        return _OdometryImage(rgbd, T_est, T_kin, int(np.count_nonzero(depth)))
 
     # --- tracking -------------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -151,15 +168,15 @@ class PoseTracker:
         self._since_ref = 0
 
     def update(self, frame: RGBDFrame) -> PoseEstimate:
-        T_kin = frame.T_base_cam
         if self.pose_source == "kinematic":
-            return PoseEstimate(T_kin, "kinematic")
+            return PoseEstimate(frame.T_base_cam, "kinematic")
+        T_kin = self.prior(frame)
         if self._intr is None or self._intr != frame.intrinsics:
             self._setup(frame.intrinsics)
             self._ref = None
         t0 = time.perf_counter()
         if self._ref is None:
-            self._ref = self._prepare(frame, T_kin)
+            self._ref = self._prepare(frame, T_kin, T_kin)
             self._since_ref = 0
             return PoseEstimate(T_kin, "kinematic", odometry_ms=(time.perf_counter() - t0) * 1e3)
         ref = self._ref
@@ -174,7 +191,7 @@ class PoseTracker:
             dt, dr = _difference(seed, T_kin)
             return PoseEstimate(seed.renamed("base", "cam"), "propagated", dt, dr,
                                 odometry_ms=(time.perf_counter() - t0) * 1e3)
-        cur = self._prepare(frame, seed)
+        cur = self._prepare(frame, seed, T_kin)
         status, fitness = "odometry", 0.0
         T = seed
         min_valid = 0.05 * self._small.width * self._small.height
@@ -197,7 +214,11 @@ class PoseTracker:
             self.failed += 1
             T = seed
         dt, dr = _difference(T, T_kin)
-        if dt > self.cfg.max_correction_m or dr > np.radians(self.cfg.max_correction_deg):
+        if self.hand_eye is None:
+            gate_m, gate_deg = self.cfg.max_correction_m, self.cfg.max_correction_deg
+        else:  # a refined prior: odometry may only smooth the per-view noise, not move the map
+            gate_m, gate_deg = self.cfg.refined_max_correction_m, self.cfg.refined_max_correction_deg
+        if dt > gate_m or dr > np.radians(gate_deg):
             self.rejected += 1
             log.debug("frame %d: odometry %.1f mm / %.2f deg from the kinematic prior: rejected",
                       frame.index, dt * 1e3, np.degrees(dr))

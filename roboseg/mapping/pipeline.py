@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from roboseg.camera.frame import RGBDFrame
 from roboseg.errors import MapperError
@@ -23,6 +23,8 @@ class MapResult:
     status: MapperStatus
     wall_s: float
     drained: bool
+    #: (frame index, pose status, T_base_cam fused) of every fused frame, in fusion order.
+    poses: list = field(default_factory=list)
 
 
 def map_frames(frames: Iterable[RGBDFrame], cfg: MapperConfig, segmenter: Segmenter, prompts: list[str], *,
@@ -51,4 +53,6 @@ def map_frames(frames: Iterable[RGBDFrame], cfg: MapperConfig, segmenter: Segmen
     if status.last_error:
         raise MapperError(status.last_error)
     data.meta["status"] = status.to_dict()
-    return MapResult(data, status, time.perf_counter() - t0, drained)
+    if svc.hand_eye is not None and svc.hand_eye.estimate is not None:
+        data.meta["hand_eye_refinement"] = svc.hand_eye.estimate.to_dict()
+    return MapResult(data, status, time.perf_counter() - t0, drained, list(svc.pose_log))

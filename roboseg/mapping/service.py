@@ -3,9 +3,11 @@
 Both streams share one coordinate frame (the robot base) and run concurrently in two threads of one process;
 ``submit(frame)`` never blocks and the geometry stream never waits for the semantic one:
 
-- **Geometry thread.** Validates each frame, estimates its pose (:mod:`roboseg.mapping.odometry`), fuses it into
-  the TSDF (:mod:`roboseg.mapping.tsdf`) and picks keyframes (every ``tau`` frames, or sooner after enough camera
-  motion). Keyframes go into a bounded queue; when it is full the *oldest* queued keyframe is dropped and counted.
+- **Geometry thread.** Validates each frame, shows it to the online hand-eye refinement (image-based pose
+  sources, :mod:`roboseg.mapping.hand_eye`; until the correction settles, frames are held back rather than fused
+  with the uncorrected pose: ``status().frames_held``, released by ``flush()``), estimates its pose
+  (:mod:`roboseg.mapping.odometry`), fuses it into the TSDF (:mod:`roboseg.mapping.tsdf`) and picks keyframes
+  (every ``tau`` frames, or sooner after enough camera motion). Keyframes go into a bounded queue; when it is full the *oldest* queued keyframe is dropped and counted.
 - **Semantic thread.** Runs the segmenter on the keyframe's colour image with the part names as prompts,
   back-projects each mask's valid pixels with the keyframe's depth and estimated pose, and votes
   (:mod:`roboseg.mapping.voting`).
@@ -38,8 +40,9 @@ import numpy as np
 from roboseg.camera.frame import RGBDFrame
 from roboseg.cell import TABLE_TOP_Z_M
 from roboseg.errors import MapperError
-from roboseg.geometry.transforms import Transform
+from roboseg.geometry.transforms import Transform, rotation_angle
 from roboseg.mapping.config import MapperConfig
+from roboseg.mapping.hand_eye import HandEyeRefiner
 from roboseg.mapping.io import InstanceInfo, MapData
 from roboseg.mapping.odometry import PoseTracker
 from roboseg.mapping.tsdf import TSDFVolume
@@ -87,6 +90,11 @@ class MapperStatus:
     odometry_rejected: int = 0
     odometry_failed: int = 0
     odometry_propagated: int = 0
+    frames_held: int = 0
+    hand_eye_refinement: str = "off"
+    hand_eye_anchors: int = 0
+    hand_eye_correction_mm: float = 0.0
+    hand_eye_correction_deg: float = 0.0
     instances: int = 0
     voxels_voted: int = 0
     tsdf_blocks: int = 0
@@ -138,6 +146,16 @@ class MapperService:
         self.votes = VoxelVotes(self.cfg.tsdf.voxel_size_m, v.top_k, v.min_overlap)
         self.tracker = PoseTracker(self.cfg.pose_source, self.cfg.odometry, self.cfg.tsdf.crop_box_m,
                                    self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m)
+        #: Online hand-eye refinement (image-based pose sources only: 'kinematic' is FK x hand-eye as calibrated).
+        self.hand_eye: HandEyeRefiner | None = None
+        if self.cfg.pose_source != "kinematic" and self.cfg.hand_eye.enabled:
+            self.hand_eye = HandEyeRefiner(self.cfg.hand_eye, self.cfg.tsdf.crop_box_m,
+                                           (self.cfg.tsdf.depth_min_m, self.cfg.tsdf.depth_max_m))
+        # Frames held back (not yet fused) until the hand-eye correction settles; holding ends for good once
+        # released (settled, buffer full, refused, or a flush()).
+        self._held: collections.deque[tuple[RGBDFrame, float]] = collections.deque()
+        self._holding = self.hand_eye is not None and self.cfg.hand_eye.hold_max_frames > 0
+        self._release_requested = False
         self._frames: collections.deque[tuple[RGBDFrame, float]] = collections.deque()  # (frame, submit time)
         self._keyframes: collections.deque[Keyframe] = collections.deque()
         self._cv = threading.Condition()
@@ -231,10 +249,12 @@ class MapperService:
         """Wait until every queued frame is fused and every queued keyframe voted. True if drained in time."""
         deadline = None if timeout is None else time.monotonic() + timeout
         with self._cv:
+            self._release_requested = True  # frames held for the hand-eye refinement are fused now
+            self._cv.notify_all()
             while True:
                 self._raise_if_failed()
                 idle = (not self._frames and not self._keyframes and not self._geometry_busy
-                        and not self._semantic_busy)
+                        and not self._semantic_busy and not self._held)
                 if idle:
                     return True
                 if not any(t.is_alive() for t in self._threads):
@@ -260,8 +280,9 @@ class MapperService:
                 self._warn(f"{t.name} did not stop within {timeout:.1f} s (left running as a daemon thread; "
                            f"a segmenter call that never returns?)")
         with self._cv:
-            dropped_frames, dropped_kf = len(self._frames), len(self._keyframes)
+            dropped_frames, dropped_kf = len(self._frames) + len(self._held), len(self._keyframes)
             self._frames.clear()
+            self._held.clear()
             self._keyframes.clear()
             self._st.frames_dropped += dropped_frames
             self._st.keyframes_dropped += dropped_kf
@@ -274,12 +295,21 @@ class MapperService:
         with self._cv:
             st = dataclasses.replace(self._st)
             st.frames_queued = len(self._frames)
+            st.frames_held = len(self._held)
             st.keyframes_queued = len(self._keyframes)
             st.keyframes_in_flight = int(self._semantic_busy)
         st.odometry_accepted = self.tracker.accepted
         st.odometry_rejected = self.tracker.rejected
         st.odometry_failed = self.tracker.failed
         st.odometry_propagated = self.tracker.propagated
+        he = self.hand_eye
+        if he is not None:
+            st.hand_eye_anchors = len(he.anchors)
+            st.hand_eye_refinement = ("refused" if he.refused else "settled" if he.settled
+                                      else "estimating" if self._holding else "not settled")
+            if he.correction is not None:
+                st.hand_eye_correction_mm = float(np.linalg.norm(he.correction.translation) * 1e3)
+                st.hand_eye_correction_deg = float(np.degrees(rotation_angle(he.correction.rotation)))
         st.instances = len(self.votes.instances)
         st.voxels_voted = len(self.votes)
         st.tsdf_blocks = self.tsdf.num_blocks
@@ -325,14 +355,20 @@ class MapperService:
     def _geometry_loop(self) -> None:
         while not self._stop.is_set():
             with self._cv:
-                while not self._frames and not self._stop.is_set():
+                while not self._frames and not self._stop.is_set() and not (self._release_requested and self._held):
                     self._cv.wait(_POLL_S)
                 if self._stop.is_set():
                     return
-                frame, submitted_at = self._frames.popleft()
                 self._geometry_busy = True
+                if not self._frames:  # flush() with frames held for the hand-eye refinement: fuse them now
+                    item = None
+                else:
+                    item = self._frames.popleft()
             try:
-                self._process_frame(frame, submitted_at)
+                if item is None:
+                    self._release_held("flush() requested")
+                else:
+                    self._process_frame(*item)
             finally:
                 with self._cv:
                     self._geometry_busy = False
@@ -366,6 +402,36 @@ class MapperService:
             return
         self._intrinsics = frame.intrinsics
         self._last_time, self._last_index = frame.timestamp, frame.index
+        if self.hand_eye is not None and self.hand_eye.observe(frame):
+            D = self.hand_eye.correction
+            if D is not None and D is not self.tracker.hand_eye:
+                self.tracker.set_hand_eye(D)
+        if self._holding:
+            he = self.hand_eye
+            # A flush() releases the held frames once every queued frame has been seen by the refinement.
+            flushing = self._release_requested and not self._frames
+            if not (he.settled or he.refused or flushing):
+                if len(self._held) < self.cfg.hand_eye.hold_max_frames:
+                    with self._cv:
+                        self._held.append((frame, submitted_at))
+                    return
+                self._warn(f"hand-eye refinement has not settled after {len(self._held)} frames "
+                           f"({len(he.anchors)} anchor views; the scan may not rotate the camera enough): "
+                           f"fusing with the calibrated hand-eye")
+            self._release_held("settled" if he.settled else "refused" if he.refused else "flush() before it settled")
+        self._fuse(frame, submitted_at)
+
+    def _release_held(self, why: str) -> None:
+        """Fuse the frames held for the hand-eye refinement (in order) and stop holding."""
+        self._holding = False
+        if self._held:
+            log.info("mapper: fusing %d frames held for the hand-eye refinement (%s)", len(self._held), why)
+        while self._held:
+            with self._cv:
+                frame, submitted_at = self._held.popleft()
+            self._fuse(frame, submitted_at)
+
+    def _fuse(self, frame: RGBDFrame, submitted_at: float) -> None:
         t0 = time.perf_counter()
         est = self.tracker.update(frame)
         t1 = time.perf_counter()

@@ -62,6 +62,10 @@ class SimSegmenterConfig(Section):
                                                             "neighbours (for confusions) [px]")
 
 
+# Second word of the generator seed, so the segmenter's stream differs from other generators seeded with `seed`.
+_RNG_TAG = 0x5E6
+
+
 class SimSegmenter(Segmenter):
     """Ground truth + noise. ``part_names``: index order of the label image; ``seed``: the noise generator."""
 
@@ -74,7 +78,11 @@ class SimSegmenter(Segmenter):
             raise ValueError("the simulated segmenter needs the object's part names (index order of the labels)")
         self.cfg = config or SimSegmenterConfig()
         self.part_names = list(part_names)
-        self.rng = rng if rng is not None else np.random.default_rng([int(seed), 0x5E6])
+        self.rng = rng if rng is not None else np.random.default_rng([int(seed), _RNG_TAG])
+        # Seeded (no generator passed): the noise of a frame from segment_frame() depends only on (seed, frame
+        # index), so the same frame gets the same masks whichever frames were segmented before it (keyframe
+        # choices of different pose sources, dropped keyframes) and runs stay comparable.
+        self._frame_seed = None if rng is not None else int(seed)
         self._lock = threading.Lock()
         self.calls = 0
         log.info("segmenter: SIMULATED stand-in (ground-truth part labels of %d parts through a noise model: "
@@ -97,17 +105,22 @@ class SimSegmenter(Segmenter):
         check_segment_inputs(frame.colour, prompts)
         if frame.labels is None:
             raise ValueError(f"frame {frame.index} has no ground-truth labels (not from the simulator?)")
-        return self.segment_labels(frame.labels, prompts, frame.colour.shape[:2])
+        rng = None
+        if self._frame_seed is not None and isinstance(getattr(frame, "index", None), (int, np.integer)):
+            rng = np.random.default_rng([self._frame_seed, _RNG_TAG, int(frame.index)])
+        return self.segment_labels(frame.labels, prompts, frame.colour.shape[:2], rng=rng)
 
     # --- the noise model --------------------------------------------------------------------------------------
-    def segment_labels(self, labels: np.ndarray, prompts: list[str], shape: tuple[int, int]) -> list[PartMask]:
+    def segment_labels(self, labels: np.ndarray, prompts: list[str], shape: tuple[int, int],
+                       rng: np.random.Generator | None = None) -> list[PartMask]:
+        """Noisy masks from a label image; ``rng``: this call's generator (default: the segmenter's own)."""
         import cv2
 
         labels = np.asarray(labels)
         if labels.shape != tuple(shape):
             raise ValueError(f"ground-truth labels are {labels.shape}, the image is {tuple(shape)}")
         with self._lock:  # one generator, deterministic call order
-            rng = self.rng
+            rng = self.rng if rng is None else rng
             self.calls += 1
             c = self.cfg
             h, w = labels.shape

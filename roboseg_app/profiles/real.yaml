@@ -66,7 +66,8 @@ motion:
     max_gripper_force_n: 100.0
     dry_run: false                 # true: plan and record every motion, never move the robot
   execution:
-    grip_force_n: 40.0
+    grip_force_n: 40.0             # EDIT: conservative first-run force [N]; heavy objects held by a side handle
+                                   # need more (the twin holds 1-1.5 kg pots only at 100 N = max_gripper_force_n)
     hold_s: 1.0
     place_back: true
 
