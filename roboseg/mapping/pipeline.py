@@ -53,6 +53,6 @@ def map_frames(frames: Iterable[RGBDFrame], cfg: MapperConfig, segmenter: Segmen
     if status.last_error:
         raise MapperError(status.last_error)
     data.meta["status"] = status.to_dict()
-    if svc.hand_eye is not None and svc.hand_eye.estimate is not None:
-        data.meta["hand_eye_refinement"] = svc.hand_eye.estimate.to_dict()
+    if svc.hand_eye is not None:
+        data.meta["hand_eye_refinement"] = svc.hand_eye_report()
     return MapResult(data, status, time.perf_counter() - t0, drained, list(svc.pose_log))

@@ -322,6 +322,18 @@ class MapperService:
             st.last_error = f"{self._crash[0]} stream crashed: {self._crash[1]!r}\n{self._crash[2]}"
         return st
 
+    def hand_eye_report(self) -> dict | None:
+        """The hand-eye refinement's last estimate (correction, sd, anchors, settled), or None when it is off."""
+        if self.hand_eye is None:
+            return None
+        est = self.hand_eye.estimate
+        out = {"state": self.status().hand_eye_refinement, "anchors": len(self.hand_eye.anchors)}
+        if est is not None:
+            out.update(est.to_dict())
+        applied = self.hand_eye.correction
+        out["applied"] = None if applied is None else applied.to_list()
+        return out
+
     def raise_if_failed(self) -> None:
         """Raise :class:`MapperError` with the traceback if a stream crashed."""
         self._raise_if_failed()

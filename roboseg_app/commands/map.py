@@ -87,6 +87,8 @@ def _map_live_scan(args, cfg, out: Path):
     if status.last_error:
         raise MapperError(status.last_error)
     data.meta["status"] = status.to_dict()
+    if svc.hand_eye is not None:
+        data.meta["hand_eye_refinement"] = svc.hand_eye_report()
     gt = gt_surface_points(spec, scan.T_base_obj, GT_SURFACE_POINTS_PER_SCAN, rng=seed)
     write_gt_surface_ply(out / GT_FILE, gt.points, gt.part_index, gt.normals)
     write_json(out / META_FILE, {
@@ -124,12 +126,16 @@ def _handler(args) -> int:
         gt = load_gt_surface(out / GT_FILE, list(part_names))
         metrics.update(evaluate_map(res.map, gt))
     metrics["status"] = st.to_dict()
+    metrics["hand_eye_refinement"] = res.map.meta.get("hand_eye_refinement")
     (out / METRICS_FILE).write_text(json.dumps(metrics, indent=2))
     print(f"map of {obj} (seed {seed}, pose source {cfg.mapper.pose_source}): {len(res.map)} points, "
           f"{len(res.map.instances)} instances -> {out}")
     print(f"  frames fused {st.frames_fused}/{st.frames_submitted} (skipped {st.frames_skipped}, dropped "
           f"{st.frames_dropped}), keyframes done {st.keyframes_done} (dropped {st.keyframes_dropped}, failed "
           f"{st.keyframes_failed}), odometry rejected {st.odometry_rejected}")
+    if st.hand_eye_refinement != "off":
+        print(f"  hand-eye refinement: {st.hand_eye_refinement} from {st.hand_eye_anchors} views, correction "
+              f"{st.hand_eye_correction_mm:.2f} mm / {st.hand_eye_correction_deg:.3f} deg")
     if "miou" in metrics:
         per = ", ".join(f"{k} {v:.3f}" for k, v in metrics["iou_per_part"].items())
         print(f"  mIoU {metrics['miou']:.3f} ({per}); coverage mIoU {metrics['coverage_miou']:.3f}")
