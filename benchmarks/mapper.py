@@ -116,6 +116,9 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
         "frames_skipped": st.frames_skipped,
         "pose_ms": stats_ms(np.asarray(tm["pose_ms"]) / 1e3),
         "integration_ms": stats_ms(np.asarray(tm["integration_ms"]) / 1e3),
+        "hand_eye_ms": stats_ms(np.asarray(tm["hand_eye_ms"]) / 1e3),
+        "hand_eye": {"state": st.hand_eye_refinement, "anchors": st.hand_eye_anchors,
+                     "correction_mm": st.hand_eye_correction_mm, "correction_deg": st.hand_eye_correction_deg},
         "geometry_ms_per_frame": stats_ms((np.asarray(tm["pose_ms"]) + np.asarray(tm["integration_ms"])) / 1e3),
         "frame_latency": stats_ms(tm["frame_latency_s"]),
         "keyframes_selected": st.keyframes_selected,
@@ -127,6 +130,7 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
         "semantic_drain_s": t_all_done - t_geometry_done,
         "drained": drained,
         "odometry": {"accepted": st.odometry_accepted, "rejected": st.odometry_rejected,
+                     "prior_kept": st.odometry_prior_kept,
                      "failed": st.odometry_failed},
         "map_points": len(data),
         "instances": len(data.instances),
@@ -142,10 +146,14 @@ def stage_costs(frames, pose_source: str) -> dict:
     from roboseg.mapping.odometry import PoseTracker
     from roboseg.mapping.tsdf import TSDFVolume
 
+    from roboseg.mapping.hand_eye import HandEyeRefiner
+
     cfg = MapperConfig(pose_source=pose_source)
     vol = TSDFVolume(cfg.tsdf)
     tr = PoseTracker(pose_source, cfg.odometry, cfg.tsdf.crop_box_m, cfg.tsdf.depth_min_m, cfg.tsdf.depth_max_m)
-    cpu = {"pose": [], "prepare": [], "integrate": []}
+    he = None if pose_source == "kinematic" else HandEyeRefiner(cfg.hand_eye, cfg.tsdf.crop_box_m,
+                                                                 (cfg.tsdf.depth_min_m, cfg.tsdf.depth_max_m))
+    cpu = {"hand_eye": [], "pose": [], "prepare": [], "integrate": []}
     wall = {k: [] for k in cpu}
 
     def timed(name, fn, *a):
@@ -156,12 +164,19 @@ def stage_costs(frames, pose_source: str) -> dict:
         return out
 
     for f in frames:
+        # The refinement's cost lands on anchor frames (a solve per new anchor); its mean is per frame.
+        if he is not None and timed("hand_eye", he.observe, f) and he.correction is not None:
+            tr.set_hand_eye(he.correction)
+        elif he is None:
+            cpu["hand_eye"].append(0.0)
+            wall["hand_eye"].append(0.0)
         est = timed("pose", tr.update, f)
         d, col, k = timed("prepare", vol.prepare, f.depth, f.colour, f.intrinsics)
         timed("integrate", vol.integrate, d, col, k, est.T_base_cam)
     total_cpu = np.sum([cpu[k] for k in cpu], axis=0)
     return {"pose_source": pose_source, "frames": len(frames),
             "cpu_ms_mean": {k: 1e3 * float(np.mean(v)) for k, v in cpu.items()},
+            "cpu_ms_max": {k: 1e3 * float(np.max(v)) for k, v in cpu.items()},
             "wall_ms_median": {k: 1e3 * float(np.median(v)) for k, v in wall.items()},
             "cpu_ms_per_frame": 1e3 * float(total_cpu.mean()),
             "fps_at_cpu_cost": 1.0 / float(total_cpu.mean())}
@@ -274,6 +289,7 @@ def run_objects(args) -> None:
                    "hand_eye_correction_mm_deg": [st.hand_eye_correction_mm, st.hand_eye_correction_deg],
                    "hand_eye_anchors": st.hand_eye_anchors,
                    "odometry_rejected": st.odometry_rejected, "odometry_failed": st.odometry_failed,
+                   "odometry_prior_kept": st.odometry_prior_kept,
                    "keyframes_done": st.keyframes_done, "wall_s": float(np.mean([r.wall_s for _, r in runs]))}
             table.append(row)
             print(f"{obj:18s} {name:10s} pose {perr.get('pose_error_mm_mean', float('nan')):.2f} mm "

@@ -75,9 +75,10 @@ class OdometryConfig(Section):
     max_correction_m: float = Field(0.005, gt=0, description="gate: reject a pose that differs from the kinematic "
                                                              "prior by more than this translation [m]")
     max_correction_deg: float = Field(1.0, gt=0, description="gate: ... or by more than this rotation [deg]")
-    refined_max_correction_m: float = Field(0.001, gt=0, description="gate once the hand-eye refinement has "
-                                                                     "settled: the prior is then good to about "
-                                                                     "the per-view noise [m]")
+    refined_max_correction_m: float = Field(0.001, gt=0, description="once the hand-eye refinement has settled: "
+                                                                     "an odometry pose farther from the refined "
+                                                                     "prior is replaced by it (the prior is then "
+                                                                     "good to about the per-view noise) [m]")
     refined_max_correction_deg: float = Field(0.2, gt=0, description="... rotation [deg]")
     anchor_gain: float = Field(0.2, ge=0, le=1, description="fused: share of the odometry-minus-kinematic "
                                                             "difference removed per frame, bounding drift [-]")

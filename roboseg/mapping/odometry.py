@@ -26,9 +26,10 @@ term (hybrid, ungated, reference every frame: 40 mm mean drift), point-to-plane 
 1.55 mm, fused (gain 0.2) 1.53 mm (kitchen knife, flat on the table: 2.21 / 1.81 mm; kinematic 1.50 mm). A
 constant hand-eye error cannot be removed by frame-to-frame odometry, only the jitter around it: that is the job of
 the online hand-eye refinement (:mod:`roboseg.mapping.hand_eye`, ``mapper.hand_eye``), which both image-based
-sources use. Once it has settled, the prior is ``T_base_cam @ D`` and the gate narrows to
-``refined_max_correction_m`` / ``refined_max_correction_deg``: the prior is then good to the per-view noise, and
-point-to-plane odometry on a scene that is mostly a plane (a knife lying flat) slides more than that. The images are cropped to the workspace
+sources use. Once it has settled, the prior is ``T_base_cam @ D``, and an odometry pose farther from it than
+``refined_max_correction_m`` / ``refined_max_correction_deg`` is replaced by the prior (status 'prior', counted
+apart from rejections): the prior is then good to the per-view noise, and point-to-plane odometry on a scene that
+is mostly a plane (a knife lying flat) slides more than that. The images are cropped to the workspace
 and downscaled (``odometry.scale``) before the solve, which runs on every ``solve_every``-th frame.
 """
 
@@ -53,7 +54,8 @@ log = logging.getLogger(__name__)
 class PoseEstimate:
     """The pose the geometry stream fuses a frame with, and how it was obtained.
 
-    status: 'kinematic' (pose source kinematic, or first frame), 'odometry' (accepted), 'rejected' (fused gate:
+    status: 'kinematic' (pose source kinematic, or first frame), 'odometry' (accepted), 'prior' (the hand-eye
+    refined prior kept: odometry moved it beyond ``refined_max_correction_*``), 'rejected' (fused gate:
     fell back to kinematic), 'failed' (odometry did not solve: fell back to the seed), 'propagated' (no solve on
     this frame: the reference's correction carried along the kinematic motion, see ``odometry.solve_every``).
     correction_m / correction_rad: difference between the result and the kinematic pose.
@@ -88,6 +90,7 @@ class PoseTracker:
         self._crop_lo, self._crop_hi = b[[0, 2, 4]], b[[1, 3, 5]]
         self.depth_min_m, self.depth_max_m = depth_min_m, depth_max_m
         self.rejected = 0
+        self.prior_kept = 0
         self.failed = 0
         self.accepted = 0
         self.propagated = 0
@@ -214,15 +217,17 @@ class PoseTracker:
             self.failed += 1
             T = seed
         dt, dr = _difference(T, T_kin)
-        if self.hand_eye is None:
-            gate_m, gate_deg = self.cfg.max_correction_m, self.cfg.max_correction_deg
-        else:  # a refined prior: odometry may only smooth the per-view noise, not move the map
-            gate_m, gate_deg = self.cfg.refined_max_correction_m, self.cfg.refined_max_correction_deg
-        if dt > gate_m or dr > np.radians(gate_deg):
+        if dt > self.cfg.max_correction_m or dr > np.radians(self.cfg.max_correction_deg):
             self.rejected += 1
             log.debug("frame %d: odometry %.1f mm / %.2f deg from the kinematic prior: rejected",
                       frame.index, dt * 1e3, np.degrees(dr))
             status, T = "rejected", T_kin
+        elif self.hand_eye is not None and status == "odometry" and (
+                dt > self.cfg.refined_max_correction_m or dr > np.radians(self.cfg.refined_max_correction_deg)):
+            # A refined prior is good to the per-view noise: odometry may smooth it, not move the map. Not a
+            # tracking failure (the run's pose-tracking check counts only rejections and failures).
+            self.prior_kept += 1
+            status, T = "prior", T_kin
         elif self.pose_source == "fused" and self.cfg.anchor_gain > 0:
             T = _towards(T, T_kin, self.cfg.anchor_gain)
         if status == "odometry":
@@ -230,7 +235,7 @@ class PoseTracker:
         T = T.renamed("base", "cam")
         cur.T_est = T
         self._since_ref += 1
-        if self._since_ref >= self.cfg.reference_interval or status == "rejected":
+        if self._since_ref >= self.cfg.reference_interval or status in ("rejected", "prior"):
             self._ref = cur
             self._since_ref = 0
         return PoseEstimate(T, status, dt, dr, fitness, (time.perf_counter() - t0) * 1e3)

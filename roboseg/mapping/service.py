@@ -90,6 +90,7 @@ class MapperStatus:
     odometry_rejected: int = 0
     odometry_failed: int = 0
     odometry_propagated: int = 0
+    odometry_prior_kept: int = 0
     frames_held: int = 0
     hand_eye_refinement: str = "off"
     hand_eye_anchors: int = 0
@@ -171,7 +172,7 @@ class MapperService:
         self.timings: dict[str, collections.deque] = {
             k: collections.deque(maxlen=_MAX_TIMING_SAMPLES)
             for k in ("pose_ms", "integration_ms", "frame_latency_s", "segment_ms", "voting_ms",
-                      "keyframe_latency_s")}
+                      "keyframe_latency_s", "hand_eye_ms")}
         self._last_time: float | None = None
         self._last_index: int | None = None
         self._intrinsics = None
@@ -302,6 +303,7 @@ class MapperService:
         st.odometry_rejected = self.tracker.rejected
         st.odometry_failed = self.tracker.failed
         st.odometry_propagated = self.tracker.propagated
+        st.odometry_prior_kept = self.tracker.prior_kept
         he = self.hand_eye
         if he is not None:
             st.hand_eye_anchors = len(he.anchors)
@@ -414,10 +416,13 @@ class MapperService:
             return
         self._intrinsics = frame.intrinsics
         self._last_time, self._last_index = frame.timestamp, frame.index
-        if self.hand_eye is not None and self.hand_eye.observe(frame):
-            D = self.hand_eye.correction
-            if D is not None and D is not self.tracker.hand_eye:
-                self.tracker.set_hand_eye(D)
+        if self.hand_eye is not None:
+            t_he = time.perf_counter()
+            if self.hand_eye.observe(frame):
+                D = self.hand_eye.correction
+                if D is not None and D is not self.tracker.hand_eye:
+                    self.tracker.set_hand_eye(D)
+            self.timings["hand_eye_ms"].append((time.perf_counter() - t_he) * 1e3)
         if self._holding:
             he = self.hand_eye
             # A flush() releases the held frames once every queued frame has been seen by the refinement.
