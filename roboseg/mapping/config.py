@@ -105,7 +105,7 @@ class HandEyeRefinementConfig(Section):
     association_m: tuple[float, ...] = Field((0.006, 0.004, 0.003), min_length=1,
                                              description="nearest-neighbour association distance per level, "
                                                          "coarse to fine [m]")
-    iterations_per_level: int = Field(3, ge=1, description="Gauss-Newton iterations per association level [-]")
+    iterations_per_level: int = Field(2, ge=1, description="Gauss-Newton iterations per association level [-]")
     iterations_after_settle: int = Field(2, ge=1, description="iterations of a solve once settled (warm start, "
                                                               "finest association only) [-]")
     huber_m: float = Field(0.001, gt=0, description="Huber delta of the point-to-plane residual [m]")

@@ -135,7 +135,14 @@ class HandEyeRefiner:
         return self._applied
 
     def observe(self, frame: RGBDFrame) -> bool:
-        """Consider a frame as an anchor; solves when it becomes one. Returns True if the estimate changed."""
+        """:meth:`add` the frame and :meth:`solve` at once when it became an anchor. True if a solve ran."""
+        if self.add(frame):
+            self.solve()
+            return True
+        return False
+
+    def add(self, frame: RGBDFrame) -> bool:
+        """Make the frame an anchor view if its orientation is new (a few ms). True when a solve is due."""
         if self.refused or len(self.anchors) >= self.cfg.max_anchors:
             return False
         T = frame.T_base_cam.matrix
@@ -147,10 +154,12 @@ class HandEyeRefiner:
         if anchor is None:
             return False
         self.anchors.append(anchor)
-        if len(self.anchors) < self.cfg.min_anchors:
-            return False
-        self._solve()
-        return True
+        return len(self.anchors) >= self.cfg.min_anchors
+
+    def solve(self) -> None:
+        """Estimate D from the anchors added so far (0.1-0.5 s of CPU). Safe to run in another thread than
+        :meth:`add`: it works on a snapshot of the anchor list; one solve at a time."""
+        self._solve(list(self.anchors))
 
     # --- anchors ------------------------------------------------------------------------------------------------
     def _make_anchor(self, frame: RGBDFrame) -> _Anchor | None:
@@ -179,11 +188,11 @@ class HandEyeRefiner:
         return _Anchor(T.copy(), pts, nrm, cKDTree(pts), sample, frame.index)
 
     # --- solve --------------------------------------------------------------------------------------------------
-    def _pairs(self) -> list[tuple[int, int]]:
+    def _pairs(self, anchors: list[_Anchor]) -> list[tuple[int, int]]:
         """(source, target) anchor pairs: each anchor with its ``pair_neighbours`` closest anchors in orientation
         (within ``pair_max_rotation_deg``), both ways; linear in the anchor count."""
-        n = len(self.anchors)
-        R = np.stack([a.T_base_cam[:3, :3] for a in self.anchors])
+        n = len(anchors)
+        R = np.stack([a.T_base_cam[:3, :3] for a in anchors])
         cos = (np.einsum("aij,bij->ab", R, R) - 1.0) / 2.0  # trace(R_a^T R_b) = 1 + 2 cos(angle)
         ang = np.arccos(np.clip(cos, -1.0, 1.0))
         np.fill_diagonal(ang, np.inf)
@@ -196,7 +205,7 @@ class HandEyeRefiner:
                     pairs.add((int(j), i))
         return sorted(pairs)
 
-    def _linearise(self, poses: list[np.ndarray], pairs, dmax: float):
+    def _linearise(self, anchors: list[_Anchor], poses: list[np.ndarray], pairs, dmax: float):
         """Point-to-plane residuals of every pair with their Jacobians w.r.t. right perturbations of the two views.
 
         poses: current camera poses C_k (4x4) of the anchors. Returns a list of (i, j, r (m,), J_i (m, 6),
@@ -208,15 +217,15 @@ class HandEyeRefiner:
             by_target.setdefault(j, []).append(i)
         out = []
         for j, sources in by_target.items():
-            b = self.anchors[j]
+            b = anchors[j]
             C_j_inv = np.linalg.inv(poses[j])
             Ms = [C_j_inv @ poses[i] for i in sources]  # camera i -> camera j
-            ps = [self.anchors[i].points[self.anchors[i].sample] for i in sources]
+            ps = [anchors[i].points[anchors[i].sample] for i in sources]
             ys = [p @ M[:3, :3].T + M[:3, 3] for p, M in zip(ps, Ms)]
             dist, k = b.tree.query(np.concatenate(ys), distance_upper_bound=dmax)  # one query per target view
             start = 0
             for i, M, p, y in zip(sources, Ms, ps, ys):
-                a = self.anchors[i]
+                a = anchors[i]
                 R = M[:3, :3]
                 seg = slice(start, start + len(p))
                 start += len(p)
@@ -237,7 +246,7 @@ class HandEyeRefiner:
                 out.append((i, j, r, J_i, J_j))
         return out
 
-    def _solve(self) -> None:
+    def _solve(self, anchors: list[_Anchor]) -> None:
         """Gauss-Newton on the correction D and one small pose correction E_k per anchor (C_k = T_k D E_k).
 
         E_k absorbs what differs from view to view (encoder noise, timing), with a prior of
@@ -247,10 +256,10 @@ class HandEyeRefiner:
         """
         c = self.cfg
         t0 = time.perf_counter()
-        n_a = len(self.anchors)
+        n_a = len(anchors)
         while len(self._E) < n_a:
             self._E.append(np.eye(4))
-        pairs = self._pairs()
+        pairs = self._pairs(anchors)
         D = self._D.copy()
         E = [e.copy() for e in self._E]
         dim = 6 * (n_a + 1)  # D first, then the anchors
@@ -263,8 +272,8 @@ class HandEyeRefiner:
         if self.settled:  # warm start from a settled estimate: a few fine iterations are enough
             schedule = [c.association_m[-1]] * c.iterations_after_settle
         for dmax in schedule:
-            poses = [a.T_base_cam @ D @ E[k] for k, a in enumerate(self.anchors)]
-            blocks = self._linearise(poses, pairs, dmax)
+            poses = [a.T_base_cam @ D @ E[k] for k, a in enumerate(anchors)]
+            blocks = self._linearise(anchors, poses, pairs, dmax)
             inliers = sum(len(b[2]) for b in blocks)
             if inliers < dim:
                 break
@@ -321,16 +330,16 @@ class HandEyeRefiner:
             if not self.settled:
                 log.info("hand-eye refinement settled after %d anchors: correction %.2f mm / %.3f deg "
                          "(sd %.2f mm / %.3f deg, residual %.2f mm RMS, %d inliers, %.0f ms)",
-                         len(self.anchors), est.translation_m * 1e3, np.degrees(est.rotation_rad), est.sd_m * 1e3,
+                         n_a, est.translation_m * 1e3, np.degrees(est.rotation_rad), est.sd_m * 1e3,
                          np.degrees(est.sd_rad), est.residual_m * 1e3, inliers, solve_ms)
             self.settled = est.settled = True
             self._applied = est.D
         else:
             log.debug("hand-eye: %d anchors, %.2f mm / %.3f deg (sd %.3f mm / %.4f deg, moved %.2f mm / %.3f deg)",
-                      len(self.anchors), est.translation_m * 1e3, np.degrees(est.rotation_rad), est.sd_m * 1e3,
+                      n_a, est.translation_m * 1e3, np.degrees(est.rotation_rad), est.sd_m * 1e3,
                       np.degrees(est.sd_rad), dt * 1e3, np.degrees(dr))
             est.settled = False
-        est.history = (prev.history if prev else []) + [(len(self.anchors), est.translation_m, est.rotation_rad,
+        est.history = (prev.history if prev else []) + [(n_a, est.translation_m, est.rotation_rad,
                                                          est.sd_m, est.sd_rad)]
         self.estimate = est
         if not too_big:

@@ -12,12 +12,13 @@ Both streams share one coordinate frame (the robot base) and run concurrently in
   back-projects each mask's valid pixels with the keyframe's depth and estimated pose, and votes
   (:mod:`roboseg.mapping.voting`).
 
-Threads, not processes: the per-frame work is in native kernels (Open3D integration and odometry, OpenCV,
-numpy) and a thread shares the keyframe images (~3 MB each at 640x480 with labels) and the vote table without
-copies or pickling. On the shared 2-core machine, geometry cost with a continuously busy semantic thread versus
-alone was within the run-to-run noise of the machine load (16-35 ms either way at load 7-8); the whole process
-needs ~12-16 ms of CPU per 640x480 frame with both streams running (``benchmarks/mapper.py``), so two threads
-on two cores keep up with 30 FPS when the cores are not taken by other jobs.
+Threads, not processes, chosen by measurement (``python -m benchmarks.mapper_streams``: 240 frames of the mug
+scan at 640x480, fused poses, replayed as fast as possible with nothing dropped, quiet 2-core machine): geometry
+alone 31.8 frames/s (10.4 ms median per frame); semantic stream as a second thread 29.0-30.6 frames/s (10.7-11.9
+ms); semantic stream in a worker process 27.2 frames/s (12.5 ms) and 2.7 s more CPU, each keyframe (colour,
+depth, labels: 3.4 MB) pickled across. Both variants voted the same 25,275 voxels. The per-frame work is in native
+kernels (Open3D integration and odometry, OpenCV, numpy) that release the GIL, so a second process buys no
+parallelism and costs the copies.
 
 Bad input (empty or all-invalid depth, frames out of order, a segmenter exception, a mask of the wrong size) is
 logged, counted and skipped. A bug in a stream stops the service: its traceback is kept
@@ -155,6 +156,11 @@ class MapperService:
         # Frames held back (not yet fused) until the hand-eye correction settles; holding ends for good once
         # released (settled, buffer full, refused, or a flush()).
         self._held: collections.deque[tuple[RGBDFrame, float]] = collections.deque()
+        # Solves run on their own worker thread so a live geometry stream never waits for one (a lossless
+        # replay waits, so its result does not depend on machine load).
+        self._he_pool = None
+        self._he_future = None
+        self._he_due = False
         self._holding = self.hand_eye is not None and self.cfg.hand_eye.hold_max_frames > 0
         self._release_requested = False
         self._frames: collections.deque[tuple[RGBDFrame, float]] = collections.deque()  # (frame, submit time)
@@ -280,6 +286,8 @@ class MapperService:
             if t.is_alive():
                 self._warn(f"{t.name} did not stop within {timeout:.1f} s (left running as a daemon thread; "
                            f"a segmenter call that never returns?)")
+        if self._he_pool is not None:
+            self._he_pool.shutdown(wait=False, cancel_futures=True)
         with self._cv:
             dropped_frames, dropped_kf = len(self._frames) + len(self._held), len(self._keyframes)
             self._frames.clear()
@@ -380,6 +388,7 @@ class MapperService:
                     item = self._frames.popleft()
             try:
                 if item is None:
+                    self._hand_eye_finish()
                     self._release_held("flush() requested")
                 else:
                     self._process_frame(*item)
@@ -418,16 +427,14 @@ class MapperService:
         self._last_time, self._last_index = frame.timestamp, frame.index
         if self.hand_eye is not None:
             t_he = time.perf_counter()
-            if self.hand_eye.observe(frame):
-                D = self.hand_eye.correction
-                if D is not None and D is not self.tracker.hand_eye:
-                    self.tracker.set_hand_eye(D)
+            self._hand_eye_step(frame)
             self.timings["hand_eye_ms"].append((time.perf_counter() - t_he) * 1e3)
         if self._holding:
             he = self.hand_eye
             # A flush() releases the held frames once every queued frame has been seen by the refinement.
             flushing = self._release_requested and not self._frames
-            if not (he.settled or he.refused or flushing):
+            applied = self.tracker.hand_eye is not None  # not he.settled: a solve thread may set it any time
+            if not (applied or he.refused or flushing):
                 if len(self._held) < self.cfg.hand_eye.hold_max_frames:
                     with self._cv:
                         self._held.append((frame, submitted_at))
@@ -435,8 +442,40 @@ class MapperService:
                 self._warn(f"hand-eye refinement has not settled after {len(self._held)} frames "
                            f"({len(he.anchors)} anchor views; the scan may not rotate the camera enough): "
                            f"fusing with the calibrated hand-eye")
-            self._release_held("settled" if he.settled else "refused" if he.refused else "flush() before it settled")
+            if flushing:
+                self._hand_eye_finish()
+            self._release_held("settled" if self.tracker.hand_eye is not None else "refused" if he.refused
+                               else "flush() before it settled")
         self._fuse(frame, submitted_at)
+
+    def _hand_eye_step(self, frame: RGBDFrame | None) -> None:
+        """Offer a frame to the refinement, start a solve when one is due and none runs, apply finished ones."""
+        he = self.hand_eye
+        if frame is not None and he.add(frame):
+            self._he_due = True
+        if self._he_future is not None and self._he_future.done():
+            self._he_future.result()  # a bug in the solve raises here, in the geometry stream
+            self._he_future = None
+        if self._he_due and self._he_future is None:
+            if self._he_pool is None:
+                import concurrent.futures
+
+                self._he_pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="mapper-hand-eye")
+            self._he_due = False
+            self._he_future = self._he_pool.submit(he.solve)
+            if self.lossless:
+                self._he_future.result()
+                self._he_future = None
+        D = he.correction
+        if D is not None and D is not self.tracker.hand_eye:
+            self.tracker.set_hand_eye(D)
+
+    def _hand_eye_finish(self) -> None:
+        """Wait for a solve in flight and apply it (before held frames are released by a flush)."""
+        if self._he_future is not None:
+            self._he_future.result()
+            self._he_future = None
+        self._hand_eye_step(None)
 
     def _release_held(self, why: str) -> None:
         """Fuse the frames held for the hand-eye refinement (in order) and stop holding."""
