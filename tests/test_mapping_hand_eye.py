@@ -18,9 +18,9 @@ from roboseg.perception.sim_segmenter import SimSegmenter
 
 INTR = D435I_COLOR_640x480.scaled(0.25)  # 160x120: small renders
 TSDF = MapperConfig().tsdf
-# At 160x120 every pixel counts (the default stride 4 is meant for 640x480); the synthetic views carry no
-# per-view pose noise (no encoders), so the per-anchor prior is tight.
-HE_OVERRIDES = {"stride_px": 1, "anchor_pose_sd_m": 5e-5, "anchor_pose_sd_deg": 0.01}
+# The synthetic views carry no per-view pose noise (no encoders), so the per-anchor prior is tight. (At 160x120 the
+# default stride of 4 px at 640 px width becomes 1 px.)
+HE_OVERRIDES = {"anchor_pose_sd_m": 5e-5, "anchor_pose_sd_deg": 0.01}
 HE = HandEyeRefinementConfig(**HE_OVERRIDES)
 ERROR_M, ERROR_DEG = 0.002, 0.4
 SCAN_DISTANCE_M = 0.35

@@ -95,7 +95,8 @@ class HandEyeRefinementConfig(Section):
     max_anchors: int = Field(20, ge=2, description="anchors kept (later frames add none) [-]")
     pair_neighbours: int = Field(8, ge=1, description="each anchor is paired with this many anchors closest in "
                                                       "orientation (the solve grows linearly with anchors) [-]")
-    stride_px: int = Field(4, ge=1, description="pixel stride of an anchor's back-projection [px]")
+    stride_px: int = Field(4, ge=1, description="pixel stride of an anchor's back-projection at 640 px image width "
+                                                "(scaled with the width) [px]")
     downsample_m: float = Field(0.002, gt=0, description="voxel downsampling of an anchor cloud [m]")
     normal_radius_m: float = Field(0.008, gt=0, description="normal estimation radius [m]")
     min_anchor_points: int = Field(500, ge=10, description="fewer workspace points: the frame is no anchor [-]")

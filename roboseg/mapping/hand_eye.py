@@ -50,6 +50,8 @@ _MIN_PAIR_INLIER_SHARE = 0.2
 _MAX_NORMAL_ANGLE_DEG = 45.0
 # Gauss-Newton stops early when the step is below this (translation m, rotation rad).
 _STEP_TOL_M, _STEP_TOL_RAD = 1e-5, 1e-5
+# Image width the anchor stride is given for [px].
+_STRIDE_REFERENCE_WIDTH_PX = 640
 # Floor of the robust residual scale (a noiseless synthetic scene would otherwise weigh the priors to nothing) [m].
 _MIN_SIGMA_M = 1e-4
 
@@ -165,8 +167,9 @@ class HandEyeRefiner:
     def _make_anchor(self, frame: RGBDFrame) -> _Anchor | None:
         import open3d as o3d
 
-        s = self.cfg.stride_px
         intr = frame.intrinsics
+        # The stride is set for 640 px wide images: scaled with the width so a smaller image keeps its points.
+        s = max(1, round(self.cfg.stride_px * intr.width / _STRIDE_REFERENCE_WIDTH_PX))
         d = np.nan_to_num(frame.depth[::s, ::s].astype(np.float64), nan=0.0, posinf=0.0)
         v, u = np.mgrid[0:intr.height:s, 0:intr.width:s].astype(np.float64)
         ok = (d >= self._dmin) & (d <= self._dmax)

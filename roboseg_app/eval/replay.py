@@ -68,7 +68,8 @@ def replay_offline(frames: list[RGBDFrame], cfg: MapperConfig, segmenter: Segmen
     from roboseg.mapping.service import MapperService
 
     t0 = time.perf_counter()
-    svc = MapperService(cfg, segmenter=segmenter, prompts=prompts).start()
+    # lossless: the hand-eye solves run inline too, so the replay does not depend on machine load.
+    svc = MapperService(cfg, segmenter=segmenter, prompts=prompts, lossless=True).start()
     # A keyframe is appended without a drop while the queue holds fewer than queue_size; at most two appends
     # (the frame in flight and the one submitted next) can happen before the next check.
     max_queued = max(cfg.keyframes.queue_size - 2, 0)
@@ -99,10 +100,10 @@ def replay_live(frames: list[RGBDFrame], cfg: MapperConfig, segmenter: Segmenter
                 time.sleep(delay)
             svc.submit(f)
         t_scan_end = time.perf_counter()
-        while True:  # geometry caught up with the camera?
-            st = svc.status()
-            if st.failed or (st.frames_queued == 0 and
-                             st.frames_fused + st.frames_dropped + st.frames_skipped >= len(frames)):
+        while True:  # geometry caught up with the camera? (frames held for the hand-eye refinement count: only
+            st = svc.status()  # the flush below releases them when it has not settled)
+            if st.failed or (st.frames_queued == 0 and st.frames_fused + st.frames_dropped + st.frames_skipped
+                             + st.frames_held >= len(frames)):
                 break
             time.sleep(_WAIT_S)
         t_geometry = time.perf_counter()
