@@ -83,20 +83,21 @@ def test_refuses_an_implausibly_large_correction(caplog):
     assert "recalibrate" in caplog.text or "redo it" in caplog.text
 
 
-def _service(source: str, **he):
+def _service(source: str, lossless: bool = True, **he):
     cfg = MapperConfig.model_validate({"pose_source": source, "hand_eye": {**HE_OVERRIDES, **he},
                                        "keyframes": {"interval_frames": 3}})
     seg = SimSegmenter(part_names=["pot body", "pot handle", "pot handle"], seed=0)
-    return MapperService(cfg, segmenter=seg, prompts=["pot body", "pot handle"], lossless=True).start()
+    return MapperService(cfg, segmenter=seg, prompts=["pot body", "pot handle"], lossless=lossless).start()
 
 
-@pytest.mark.parametrize("source", ["fused", "odometry"])
-def test_mapper_holds_frames_until_settled_and_fuses_every_frame(source):
+@pytest.mark.parametrize("source,lossless", [("fused", True), ("odometry", True), ("fused", False)])
+def test_mapper_holds_frames_until_settled_and_fuses_every_frame(source, lossless):
+    # lossless=False: live use, the solves run on their own thread while frames keep coming.
     frames = _scan()
-    svc = _service(source)
+    svc = _service(source, lossless)
     try:
         for f in frames:
-            svc.submit(f, block=True)
+            svc.submit(f, block=lossless)
         assert svc.flush(60)
         st = svc.status()
     finally:

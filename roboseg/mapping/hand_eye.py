@@ -18,8 +18,8 @@ earlier anchor by at least ``anchor_rotation_deg`` (rotation is what makes D obs
 invisible to two views related by a pure translation).
 
 The estimate is *settled* (applied) when its standard deviation from the Gauss-Newton normal matrix is below
-``settle_sd_m`` / ``settle_sd_deg`` and it moved less than ``settle_change_m`` / ``settle_change_deg`` since the
-previous anchor's solve; until then the mapper holds frames back (``hold_max_frames``) so that none is fused with
+``settle_sd_m`` / ``settle_sd_deg`` and it moved less than ``settle_change_m`` / ``settle_change_deg`` (or less
+than the previous estimate's sd) since the previous solve; until then the mapper holds frames back (``hold_max_frames``) so that none is fused with
 the uncorrected pose. A correction larger than ``max_correction_m`` / ``max_correction_deg`` is refused: that is
 a calibration to redo (``roboseg calib``), not one to patch online.
 
@@ -319,7 +319,10 @@ class HandEyeRefiner:
         dt, dr = (np.inf, np.inf) if prev is None else _difference(prev.D.matrix, D)
         too_big = est.translation_m > c.max_correction_m or est.rotation_rad > np.radians(c.max_correction_deg)
         confident = est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg)
-        stable = dt <= c.settle_change_m and dr <= np.radians(c.settle_change_deg)
+        # Stable: moved little since the previous solve, or no more than that solve's own sd (solves several
+        # anchors apart, as on a live stream, move more between them).
+        stable = prev is not None and (dt <= max(c.settle_change_m, prev.sd_m)
+                                       and dr <= max(np.radians(c.settle_change_deg), prev.sd_rad))
         if too_big and confident:
             self.refused = True
             log.warning("hand-eye refinement: the views agree only with a %.1f mm / %.2f deg correction of the "

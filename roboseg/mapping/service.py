@@ -471,11 +471,16 @@ class MapperService:
             self.tracker.set_hand_eye(D)
 
     def _hand_eye_finish(self) -> None:
-        """Wait for a solve in flight and apply it (before held frames are released by a flush)."""
+        """Before a flush releases held frames: wait for the solve in flight, run the one still due, apply."""
         if self._he_future is not None:
             self._he_future.result()
             self._he_future = None
-        self._hand_eye_step(None)
+        if self._he_due:
+            self._he_due = False
+            self.hand_eye.solve()
+        D = self.hand_eye.correction
+        if D is not None and D is not self.tracker.hand_eye:
+            self.tracker.set_hand_eye(D)
 
     def _release_held(self, why: str) -> None:
         """Fuse the frames held for the hand-eye refinement (in order) and stop holding."""
