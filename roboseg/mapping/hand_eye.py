@@ -19,7 +19,7 @@ invisible to two views related by a pure translation).
 
 The estimate is *settled* (applied) when its standard deviation from the Gauss-Newton normal matrix is below
 ``settle_sd_m`` / ``settle_sd_deg`` and it moved less than ``settle_change_m`` / ``settle_change_deg`` (or less
-than the previous estimate's sd) since the previous solve; until then the mapper holds frames back (``hold_max_frames``) so that none is fused with
+than 3 sd of the previous estimate) since the previous solve (at a flush, confidence alone is enough); until then the mapper holds frames back (``hold_max_frames``) so that none is fused with
 the uncorrected pose. A correction larger than ``max_correction_m`` / ``max_correction_deg`` is refused: that is
 a calibration to redo (``roboseg calib``), not one to patch online.
 
@@ -50,6 +50,8 @@ _MIN_PAIR_INLIER_SHARE = 0.2
 _MAX_NORMAL_ANGLE_DEG = 45.0
 # Gauss-Newton stops early when the step is below this (translation m, rotation rad).
 _STEP_TOL_M, _STEP_TOL_RAD = 1e-5, 1e-5
+# "Stable": the new estimate lies within this many of the previous estimate's standard deviations.
+_STABLE_SIGMAS = 3.0
 # Image width the anchor stride is given for [px].
 _STRIDE_REFERENCE_WIDTH_PX = 640
 # Floor of the robust residual scale (a noiseless synthetic scene would otherwise weigh the priors to nothing) [m].
@@ -157,6 +159,21 @@ class HandEyeRefiner:
             return False
         self.anchors.append(anchor)
         return len(self.anchors) >= self.cfg.min_anchors
+
+    def finalize(self) -> bool:
+        """No more views are coming (a flush): apply the last estimate if it is confident, since the stability
+        check would need a next solve. Returns whether a correction is applied."""
+        est, c = self.estimate, self.cfg
+        if self.settled or self.refused or est is None:
+            return self._applied is not None
+        too_big = est.translation_m > c.max_correction_m or est.rotation_rad > np.radians(c.max_correction_deg)
+        if not too_big and est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg):
+            log.info("hand-eye refinement settled at the end of the views (%d anchors): correction %.2f mm / "
+                     "%.3f deg (sd %.2f mm / %.3f deg)", est.anchors, est.translation_m * 1e3,
+                     np.degrees(est.rotation_rad), est.sd_m * 1e3, np.degrees(est.sd_rad))
+            self.settled = est.settled = True
+            self._applied = est.D
+        return self._applied is not None
 
     def solve(self) -> None:
         """Estimate D from the anchors added so far (0.1-0.5 s of CPU). Safe to run in another thread than
@@ -321,8 +338,8 @@ class HandEyeRefiner:
         confident = est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg)
         # Stable: moved little since the previous solve, or no more than that solve's own sd (solves several
         # anchors apart, as on a live stream, move more between them).
-        stable = prev is not None and (dt <= max(c.settle_change_m, prev.sd_m)
-                                       and dr <= max(np.radians(c.settle_change_deg), prev.sd_rad))
+        stable = prev is not None and (dt <= max(c.settle_change_m, _STABLE_SIGMAS * prev.sd_m)
+                                       and dr <= max(np.radians(c.settle_change_deg), _STABLE_SIGMAS * prev.sd_rad))
         if too_big and confident:
             self.refused = True
             log.warning("hand-eye refinement: the views agree only with a %.1f mm / %.2f deg correction of the "

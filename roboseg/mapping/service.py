@@ -478,6 +478,7 @@ class MapperService:
         if self._he_due:
             self._he_due = False
             self.hand_eye.solve()
+        self.hand_eye.finalize()
         D = self.hand_eye.correction
         if D is not None and D is not self.tracker.hand_eye:
             self.tracker.set_hand_eye(D)
