@@ -252,8 +252,11 @@ def test_odometry_pose_source_gets_a_kinematic_fallback_branch():
     assert "odometry tracked?" not in names(build_task_tree(load_config("sim")))  # kinematic: nothing to fall from
 
 
-@pytest.mark.parametrize("accepted, rejected, failed, ok", [(90, 5, 5, True), (30, 50, 20, False), (0, 0, 0, True)])
-def test_pose_tracking_check_judges_the_share_of_bad_odometry(accepted, rejected, failed, ok):
+@pytest.mark.parametrize("accepted, rejected, failed, prior_kept, ok",
+                         [(90, 5, 5, 0, True), (30, 50, 20, 0, False), (0, 0, 0, 0, True),
+                          # solves that kept the hand-eye refined prior tracked fine: 65 bad of 237 solved (27 %)
+                          (55, 65, 0, 117, True)])
+def test_pose_tracking_check_judges_the_share_of_bad_odometry(accepted, rejected, failed, prior_kept, ok):
     from trees.behaviours.mapping import CheckPoseTracking
 
     ctx = _Ctx()
@@ -262,7 +265,7 @@ def test_pose_tracking_check_judges_the_share_of_bad_odometry(accepted, rejected
         w = py_trees.blackboard.Client(name="w")
         w.register_key(key=keys.MAPPER_STATUS, access=py_trees.common.Access.WRITE)
         w.set(keys.MAPPER_STATUS, {"odometry_accepted": accepted, "odometry_rejected": rejected,
-                                   "odometry_failed": failed})
+                                   "odometry_failed": failed, "odometry_prior_kept": prior_kept})
         b = CheckPoseTracking("odometry tracked?", ctx)
         b.tick_once()
         assert (b.status == Status.SUCCESS) is ok, b.feedback_message

@@ -75,9 +75,12 @@ def make_mapper(cfg, prompts: list[str], segmenter: Segmenter, *, pose_source: s
 
 
 def odometry_bad_share(status: dict) -> float | None:
-    """Share of frames whose odometry was rejected (fused gate) or failed; None when odometry did not run."""
-    ok, bad = int(status.get("odometry_accepted", 0)), int(status.get("odometry_rejected", 0)) + \
-        int(status.get("odometry_failed", 0))
+    """Share of solved frames whose odometry was rejected (fused gate) or failed; None when odometry did not run.
+
+    A solve that kept the hand-eye refined prior (``odometry_prior_kept``: within the wide gate, beyond the narrow
+    one) tracked fine: it counts as good."""
+    ok = int(status.get("odometry_accepted", 0)) + int(status.get("odometry_prior_kept", 0))
+    bad = int(status.get("odometry_rejected", 0)) + int(status.get("odometry_failed", 0))
     return None if ok + bad == 0 else bad / (ok + bad)
 
 

@@ -260,7 +260,8 @@ class CheckPoseTracking(RoboSegBehaviour):
         if share is None:
             return self.succeed("no odometry ran")
         msg = (f"odometry rejected or failed on {100 * share:.0f} % of the frames ({st.get('odometry_rejected', 0)} "
-               f"rejected, {st.get('odometry_failed', 0)} failed, {st.get('odometry_accepted', 0)} accepted)")
+               f"rejected, {st.get('odometry_failed', 0)} failed, {st.get('odometry_accepted', 0)} accepted, "
+               f"{st.get('odometry_prior_kept', 0)} kept the hand-eye refined prior)")
         if share > bound:
             return self.fail(f"{msg}: more than {100 * bound:.0f} % (run.max_odometry_bad_share)")
         return self.succeed(msg)
