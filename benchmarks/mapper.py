@@ -90,8 +90,7 @@ def replay(frames, meta, pose_source: str, semantic: bool, seed: int = 0) -> dic
     t_camera_done = time.perf_counter()
     while True:  # geometry only: wait for the frame queue to empty
         st = svc.status()
-        if st.frames_queued == 0 and (st.frames_fused + st.frames_dropped + st.frames_skipped + st.frames_held
-                                      >= len(frames)):
+        if st.frames_queued == 0 and st.frames_taken >= len(frames):
             break
         time.sleep(0.005)
     t_geometry_done = time.perf_counter()

@@ -163,17 +163,26 @@ class HandEyeRefiner:
     def finalize(self) -> bool:
         """No more views are coming (a flush): apply the last estimate if it is confident, since the stability
         check would need a next solve. Returns whether a correction is applied."""
-        est, c = self.estimate, self.cfg
+        est = self.estimate
         if self.settled or self.refused or est is None:
             return self._applied is not None
-        too_big = est.translation_m > c.max_correction_m or est.rotation_rad > np.radians(c.max_correction_deg)
-        if not too_big and est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg):
+        if not self._too_big(est) and self._confident(est):
             log.info("hand-eye refinement settled at the end of the views (%d anchors): correction %.2f mm / "
                      "%.3f deg (sd %.2f mm / %.3f deg)", est.anchors, est.translation_m * 1e3,
                      np.degrees(est.rotation_rad), est.sd_m * 1e3, np.degrees(est.sd_rad))
             self.settled = est.settled = True
             self._applied = est.D
         return self._applied is not None
+
+    def _too_big(self, est: HandEyeEstimate) -> bool:
+        """A correction beyond ``max_correction_*``: a calibration to redo, not one to patch."""
+        c = self.cfg
+        return est.translation_m > c.max_correction_m or est.rotation_rad > np.radians(c.max_correction_deg)
+
+    def _confident(self, est: HandEyeEstimate) -> bool:
+        """The estimate's sd is within ``settle_sd_*``."""
+        c = self.cfg
+        return est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg)
 
     def solve(self) -> None:
         """Estimate D from the anchors added so far (0.1-0.5 s of CPU). Safe to run in another thread than
@@ -333,10 +342,9 @@ class HandEyeRefiner:
         prev = self.estimate
         est = HandEyeEstimate(Transform(D, "cam", "cam"), n_a, float(sd[3:].max()), float(sd[:3].max()), rms,
                               inliers, self.settled, solve_ms)
-        dt, dr = (np.inf, np.inf) if prev is None else _difference(prev.D.matrix, D)
-        too_big = est.translation_m > c.max_correction_m or est.rotation_rad > np.radians(c.max_correction_deg)
-        confident = est.sd_m <= c.settle_sd_m and est.sd_rad <= np.radians(c.settle_sd_deg)
-        # Stable: moved little since the previous solve, or no more than that solve's own sd (solves several
+        dt, dr = (np.inf, np.inf) if prev is None else prev.D.distance(est.D)
+        too_big, confident = self._too_big(est), self._confident(est)
+        # Stable: moved little since the previous solve, or within 3 sd of that estimate (solves several
         # anchors apart, as on a live stream, move more between them).
         stable = prev is not None and (dt <= max(c.settle_change_m, _STABLE_SIGMAS * prev.sd_m)
                                        and dr <= max(np.radians(c.settle_change_deg), _STABLE_SIGMAS * prev.sd_rad))
@@ -378,8 +386,3 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (N, 3) arrays (np.cross's axis handling costs more than the product here)."""
     return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-
-
-def _difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    d = np.linalg.inv(a) @ b
-    return float(np.linalg.norm(d[:3, 3])), rotation_angle(d[:3, :3])

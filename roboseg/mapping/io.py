@@ -22,6 +22,7 @@ import numpy as np
 
 from roboseg.cell import TABLE_TOP_Z_M
 from roboseg.errors import MapLoadError
+from roboseg.jsonutil import json_default
 
 log = logging.getLogger(__name__)
 
@@ -154,18 +155,10 @@ def write_map(out_dir: str | Path, data: MapData, *, table_top_z_m: float = TABL
         "instances": [data.instances[i].to_dict() for i in sorted(data.instances)],
         "meta": data.meta,
     }
-    paths["instances"].write_text(json.dumps(table, indent=2, default=_json_default))
+    paths["instances"].write_text(json.dumps(table, indent=2, default=json_default))
     log.info("wrote map to %s: %d points, %d labelled, %d instances", out, len(data),
              table["num_labelled_points"], len(data.instances))
     return paths
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -107,6 +107,12 @@ class MapperStatus:
     last_warning: str | None = None
     last_error: str | None = None
 
+    @property
+    def frames_taken(self) -> int:
+        """Frames the geometry stream is done with for now: fused, skipped, dropped, or held for the hand-eye
+        refinement (a live caller that waits for this to reach the frames submitted has caught up)."""
+        return self.frames_fused + self.frames_skipped + self.frames_dropped + self.frames_held
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -466,9 +472,7 @@ class MapperService:
             if self.lossless:
                 self._he_future.result()
                 self._he_future = None
-        D = he.correction
-        if D is not None and D is not self.tracker.hand_eye:
-            self.tracker.set_hand_eye(D)
+        self._apply_hand_eye()
 
     def _hand_eye_finish(self) -> None:
         """Before a flush releases held frames: wait for the solve in flight, run the one still due, apply."""
@@ -479,6 +483,10 @@ class MapperService:
             self._he_due = False
             self.hand_eye.solve()
         self.hand_eye.finalize()
+        self._apply_hand_eye()
+
+    def _apply_hand_eye(self) -> None:
+        """Hand the refinement's applied correction to the pose tracker when it changed."""
         D = self.hand_eye.correction
         if D is not None and D is not self.tracker.hand_eye:
             self.tracker.set_hand_eye(D)

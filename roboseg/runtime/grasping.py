@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from roboseg.grasping import Grasp, GraspFailure, GraspProposer, make_proposer, plan_grasp, target_candidates
+from roboseg.jsonutil import json_default
 from roboseg.mapping.io import MapData
 
 log = logging.getLogger(__name__)
@@ -154,15 +155,5 @@ def write_grasps(out_dir: Path, proposal: Proposal, selected: int | None, attemp
                  reason=proposal.message,
                  frame_convention="T_base_grasp: x approach, y closing, z finger height, origin between the "
                                   "fingertips")
-    paths["grasp_stats"].write_text(json.dumps(stats, indent=1, default=_json_default))
+    paths["grasp_stats"].write_text(json.dumps(stats, indent=1, default=json_default))
     return paths
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if hasattr(o, "value"):
-        return o.value
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -14,22 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from roboseg.jsonutil import json_default
 RESULT_FILE = "result.json"
 RESULT_VERSION = 1
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if hasattr(o, "value"):
-        return o.value
-    if hasattr(o, "to_dict"):
-        return o.to_dict()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def write_json_atomic(path: str | Path, data) -> Path:
@@ -38,7 +25,7 @@ def write_json_atomic(path: str | Path, data) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, default=_json_default)
+        json.dump(data, f, indent=2, default=json_default)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)

@@ -100,10 +100,9 @@ def replay_live(frames: list[RGBDFrame], cfg: MapperConfig, segmenter: Segmenter
                 time.sleep(delay)
             svc.submit(f)
         t_scan_end = time.perf_counter()
-        while True:  # geometry caught up with the camera? (frames held for the hand-eye refinement count: only
-            st = svc.status()  # the flush below releases them when it has not settled)
-            if st.failed or (st.frames_queued == 0 and st.frames_fused + st.frames_dropped + st.frames_skipped
-                             + st.frames_held >= len(frames)):
+        while True:  # geometry caught up with the camera? (held frames are released by the flush below)
+            st = svc.status()
+            if st.failed or (st.frames_queued == 0 and st.frames_taken >= len(frames)):
                 break
             time.sleep(_WAIT_S)
         t_geometry = time.perf_counter()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboseg.jsonutil import json_default
 from roboseg_app.eval import aggregate, plots
 from roboseg_app.eval.tables import DASH, Table, fmt, pm
 
@@ -58,18 +59,6 @@ the best target candidate with a collision-free grasp motion from home is select
 the trials execute). Whether a candidate *truly* lies on the target part is decided by the same assignment rule on
 the ground-truth surface; the unfiltered top-1 is the proposer's best-scored candidate whatever its part.
 """
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def _clean(o):
@@ -300,7 +289,7 @@ def write_report(results: dict, out: Path) -> dict[str, Path]:
     tables[head.key], tables[run.key] = head.to_dict(), run.to_dict()
     results["tables"] = tables
     json_path = out / EVAL_JSON
-    json_path.write_text(json.dumps(_clean(results), indent=1, default=_json_default))
+    json_path.write_text(json.dumps(_clean(results), indent=1, default=json_default))
     plan = b["plan"]
     title = f"RoboSeg evaluation: plan '{plan.name}'"
     sim_note = ("All results come from the MuJoCo digital twin with a SIMULATED segmenter and simulated sensor: see "

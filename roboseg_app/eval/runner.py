@@ -155,9 +155,10 @@ def _checkpoint(results: dict, out: Path) -> None:
     """The raw results so far (``eval.partial.json``): a crash later loses no measurement."""
     import json
 
-    from roboseg_app.eval.report import _clean, _json_default
+    from roboseg.jsonutil import json_default
+    from roboseg_app.eval.report import _clean
 
-    (out / PARTIAL_JSON).write_text(json.dumps(_clean(results), default=_json_default))
+    (out / PARTIAL_JSON).write_text(json.dumps(_clean(results), default=json_default))
 
 
 def _progress(r: dict, k: int, n: int, t0: float) -> dict:
